@@ -1,0 +1,495 @@
+//! Conventional SMC, eq. (4), and the smooth robust adaptive SMC (SRASMC), eq. (11).
+
+use crate::plant::{PlantParams, f0, g0, phi, saturate, w_matrix};
+use crate::reference::RefSample;
+use crate::{Mat2, Mat5x2, Vec2, Vec5};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Law {
+    /// Eq. (11).
+    Srasmc,
+    /// Eq. (4) with the nominal model.
+    Smc,
+}
+
+/// Form of the ĝ0 adaptation law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GLaw {
+    /// `Gamma2 u s^T`, as printed in eq. (6)/(11).
+    AsPrinted,
+    /// `Gamma2 s u^T`, the form the Lyapunov step (8)-(9) needs to cancel `s^T g~0 u`.
+    Transposed,
+}
+
+/// Controller gains of section 4 (diagonal matrices stored as their diagonals).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gains {
+    pub c: Vec2,
+    pub k: Vec2,
+    pub gamma1: Vec5,
+    pub gamma2: Vec2,
+    pub eta: f64,
+    pub epsilon: f64,
+    pub sigma: f64,
+    pub v_max: f64,
+}
+
+impl Gains {
+    /// Section 4 with the project's decisions: Gamma1 = 1e3 I5, sigma = 0.02 (model-facts.md).
+    pub const PAPER: Self = Self {
+        c: Vec2::new(10.0, 10.0),
+        k: Vec2::new(20.0, 20.0),
+        gamma1: Vec5::new(1e3, 1e3, 1e3, 1e3, 1e3),
+        gamma2: Vec2::new(2.5, 2.5),
+        eta: 1.0,
+        epsilon: 0.01,
+        sigma: 0.02,
+        v_max: 24.0,
+    };
+
+    /// The paper's lower bound for sigma: `sqrt(2 eta mu eps / lambda_min(K))`, mu = W(1/e).
+    pub fn sigma_lower_bound(&self) -> f64 {
+        const MU: f64 = 0.278_464_542_761_073_8;
+        (2.0 * self.eta * MU * self.epsilon / self.k.min()).sqrt()
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let checks: [(&str, bool); 8] = [
+            ("c_theta, c_psi", self.c.iter().all(|v| *v > 0.0)),
+            ("K_theta, K_psi", self.k.iter().all(|v| *v > 0.0)),
+            ("Gamma1_1..Gamma1_5", self.gamma1.iter().all(|v| *v >= 0.0)),
+            ("Gamma2_1, Gamma2_2", self.gamma2.iter().all(|v| *v >= 0.0)),
+            ("eta", self.eta >= 0.0),
+            ("epsilon", self.epsilon > 0.0),
+            ("sigma", self.sigma >= 0.0),
+            ("V_max", self.v_max > 0.0),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((name, _)) => Err(format!(
+                "controller gain {name} out of range (see the model description)"
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Measured plant state.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Measurement {
+    pub x: Vec2,
+    pub dx: Vec2,
+}
+
+/// `s = c e + de` (section 3.1).
+pub fn sliding_surface(c: &Vec2, e: &Vec2, de: &Vec2) -> Vec2 {
+    c.component_mul(e) + de
+}
+
+/// The adapted estimates of eq. (11).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Estimates {
+    pub w: Mat5x2,
+    pub g: Mat2,
+}
+
+impl Estimates {
+    /// Initial estimates: the nominal W and g0 at theta = 0 (model-facts.md).
+    pub fn nominal(p: &PlantParams) -> Self {
+        Self {
+            w: w_matrix(p, 0.0),
+            g: g0(p, 0.0),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControlError {
+    /// The (estimated) control-gain matrix cannot be inverted.
+    SingularGain,
+    /// The computed voltage is not finite (e.g. measurements of absurd size).
+    NonFinite,
+}
+
+/// What the controller sends at one communication point, with the signals users plot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ControlOutput {
+    /// Voltages after clamping to `V_max`: what the plant receives and the adaptation uses.
+    pub u: Vec2,
+    pub saturated: bool,
+    pub s: Vec2,
+    pub e: Vec2,
+    pub phi: Vec5,
+}
+
+fn sign(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Common tail of eqs. (4) and (11): `u = -G^-1 (F + c de - ddx_d + K s + eta sw(s))`.
+fn control(
+    g: &Mat2,
+    f: &Vec2,
+    gains: &Gains,
+    de: &Vec2,
+    s: &Vec2,
+    ddxd: &Vec2,
+    sw: Vec2,
+) -> Result<Vec2, ControlError> {
+    let v = f + gains.c.component_mul(de) - ddxd + gains.k.component_mul(s) + sw * gains.eta;
+    let gi = g.try_inverse().ok_or(ControlError::SingularGain)?;
+    let u = -(gi * v);
+    if u.iter().all(|x| x.is_finite()) {
+        Ok(u)
+    } else {
+        Err(ControlError::NonFinite)
+    }
+}
+
+/// Eq. (4) with the nominal `f0`, `g0` evaluated at the measured state; output clamped.
+pub fn smc_control(
+    p_nom: &PlantParams,
+    gains: &Gains,
+    m: &Measurement,
+    r: &RefSample,
+) -> Result<ControlOutput, ControlError> {
+    let e = m.x - r.x;
+    let de = m.dx - r.dx;
+    let s = sliding_surface(&gains.c, &e, &de);
+    let raw = control(
+        &g0(p_nom, m.x[0]),
+        &f0(p_nom, &m.x, &m.dx),
+        gains,
+        &de,
+        &s,
+        &r.ddx,
+        s.map(sign),
+    )?;
+    let (u, saturated) = saturate(&raw, gains.v_max);
+    Ok(ControlOutput {
+        u,
+        saturated,
+        s,
+        e,
+        phi: phi(&m.x, &m.dx),
+    })
+}
+
+/// Control part of eq. (11); output clamped.
+pub fn srasmc_control(
+    est: &Estimates,
+    gains: &Gains,
+    m: &Measurement,
+    r: &RefSample,
+) -> Result<ControlOutput, ControlError> {
+    let e = m.x - r.x;
+    let de = m.dx - r.dx;
+    let s = sliding_surface(&gains.c, &e, &de);
+    let ph = phi(&m.x, &m.dx);
+    let sw = s.map(|si| (si / gains.epsilon).tanh());
+    let raw = control(
+        &est.g,
+        &(est.w.transpose() * ph),
+        gains,
+        &de,
+        &s,
+        &r.ddx,
+        sw,
+    )?;
+    let (u, saturated) = saturate(&raw, gains.v_max);
+    Ok(ControlOutput {
+        u,
+        saturated,
+        s,
+        e,
+        phi: ph,
+    })
+}
+
+/// Adaptation rates of eq. (11) (zero inside the dead zone `||s|| < sigma`).
+pub fn adaptation_rates(
+    gains: &Gains,
+    g_law: GLaw,
+    phi: &Vec5,
+    s: &Vec2,
+    u: &Vec2,
+) -> (Mat5x2, Mat2) {
+    if s.norm() < gains.sigma {
+        return (Mat5x2::zeros(), Mat2::zeros());
+    }
+    let dw = (gains.gamma1.component_mul(phi)) * s.transpose();
+    let dg = match g_law {
+        GLaw::AsPrinted => gains.gamma2.component_mul(u) * s.transpose(),
+        GLaw::Transposed => gains.gamma2.component_mul(s) * u.transpose(),
+    };
+    (dw, dg)
+}
+
+/// What one adaptation update did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Adaptation {
+    Applied,
+    /// `||s|| < sigma`.
+    DeadZone,
+    /// Output clamped and `freeze_when_saturated` set.
+    FrozenSaturated,
+    /// The update would have made ĝ0 (near-)singular or an estimate non-finite: it was refused
+    /// and the estimates kept, so the output stays finite.
+    Refused,
+}
+
+/// The controller's configuration (its parameters in the FMU).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControllerConfig {
+    pub law: Law,
+    pub g_law: GLaw,
+    pub freeze_when_saturated: bool,
+    pub gains: Gains,
+    pub p_nom: PlantParams,
+}
+
+impl ControllerConfig {
+    pub fn paper() -> Self {
+        Self {
+            law: Law::Srasmc,
+            g_law: GLaw::AsPrinted,
+            freeze_when_saturated: false,
+            gains: Gains::PAPER,
+            p_nom: PlantParams::NOMINAL,
+        }
+    }
+
+    /// An update is refused if it brings `|det ĝ0|` below this fraction of its initial value.
+    pub const SINGULARITY_FRACTION: f64 = 1e-3;
+
+    pub fn output(
+        &self,
+        est: &Estimates,
+        m: &Measurement,
+        r: &RefSample,
+    ) -> Result<ControlOutput, ControlError> {
+        match self.law {
+            Law::Srasmc => srasmc_control(est, &self.gains, m, r),
+            Law::Smc => smc_control(&self.p_nom, &self.gains, m, r),
+        }
+    }
+
+    /// Integrate the adaptation law over a step of length `h` under zero-order hold: with `phi`,
+    /// `s` and `u` held, the rates are constant, so one Euler update is the exact integral.
+    pub fn adapt(
+        &self,
+        est: &mut Estimates,
+        out: &ControlOutput,
+        h: f64,
+        det_min: f64,
+    ) -> Adaptation {
+        if self.law != Law::Srasmc {
+            return Adaptation::DeadZone;
+        }
+        if self.freeze_when_saturated && out.saturated {
+            return Adaptation::FrozenSaturated;
+        }
+        if out.s.norm() < self.gains.sigma {
+            return Adaptation::DeadZone;
+        }
+        let (dw, dg) = adaptation_rates(&self.gains, self.g_law, &out.phi, &out.s, &out.u);
+        let w = est.w + dw * h;
+        let g = est.g + dg * h;
+        let finite = w.iter().chain(g.iter()).all(|v| v.is_finite());
+        let det = g.determinant().abs();
+        if !finite || det.is_nan() || det < det_min {
+            return Adaptation::Refused;
+        }
+        *est = Estimates { w, g };
+        Adaptation::Applied
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::hover_voltages;
+
+    fn at_rest() -> (Measurement, RefSample) {
+        (Measurement::default(), RefSample::default())
+    }
+
+    #[test]
+    fn smc_at_rest_on_target_outputs_hover_voltages() {
+        let (m, r) = at_rest();
+        let out = smc_control(&PlantParams::NOMINAL, &Gains::PAPER, &m, &r).unwrap();
+        let hover = hover_voltages(&PlantParams::NOMINAL, 0.0).unwrap();
+        assert!((out.u - hover).norm() < 1e-12);
+        assert_eq!(out.s, Vec2::zeros());
+    }
+
+    #[test]
+    fn smc_hand_computed() {
+        // theta = 0.1 below a 0.2 target, at rest: e = (-0.1, 0), s = (-1, 0).
+        let p = PlantParams::NOMINAL;
+        let g = Gains::PAPER;
+        let m = Measurement {
+            x: Vec2::new(0.1, 0.0),
+            dx: Vec2::zeros(),
+        };
+        let r = RefSample {
+            x: Vec2::new(0.2, 0.0),
+            ..RefSample::default()
+        };
+        let out = smc_control(&p, &g, &m, &r).unwrap();
+        let jp = p.jp + p.m * p.l * p.l;
+        let f_theta = -p.m * p.g * p.l * (0.1f64).cos() / jp;
+        // v = f0 + K s + eta sign(s) = (f_theta - 20 - 1, 0)
+        let v = Vec2::new(f_theta - 21.0, 0.0);
+        let expect = -(g0(&p, 0.1).try_inverse().unwrap() * v);
+        assert!((out.u - expect).norm() < 1e-12, "{} vs {}", out.u, expect);
+        assert_eq!(out.s, Vec2::new(-1.0, 0.0));
+    }
+
+    #[test]
+    fn srasmc_with_nominal_estimates_at_zero_pitch_equals_smoothed_smc() {
+        // At theta = 0 the estimates equal the true nominal W, g0: the two laws differ only in
+        // tanh(s/eps) versus sign(s).
+        let p = PlantParams::NOMINAL;
+        let g = Gains::PAPER;
+        let m = Measurement {
+            x: Vec2::new(0.0, 0.05),
+            dx: Vec2::new(0.02, -0.01),
+        };
+        let r = RefSample {
+            x: Vec2::new(0.01, 0.0),
+            dx: Vec2::new(0.1, 0.0),
+            ddx: Vec2::new(0.5, -0.2),
+        };
+        let est = Estimates::nominal(&p);
+        let a = srasmc_control(&est, &g, &m, &r).unwrap();
+        let s = a.s;
+        let f = f0(&p, &m.x, &m.dx);
+        let de = m.dx - r.dx;
+        let v = f + g.c.component_mul(&de) - r.ddx
+            + g.k.component_mul(&s)
+            + s.map(|x| (x / g.epsilon).tanh());
+        let expect = -(g0(&p, 0.0).try_inverse().unwrap() * v);
+        assert!((a.u - expect).norm() < 1e-12);
+    }
+
+    #[test]
+    fn clamping_is_applied_and_reported() {
+        let m = Measurement {
+            x: Vec2::new(-1.0, -2.0),
+            dx: Vec2::zeros(),
+        };
+        let r = RefSample {
+            x: Vec2::new(0.3, 0.5),
+            ..RefSample::default()
+        };
+        let out = smc_control(&PlantParams::NOMINAL, &Gains::PAPER, &m, &r).unwrap();
+        assert!(out.saturated);
+        assert!(out.u.iter().all(|v| v.abs() <= 24.0));
+        assert!(out.u.iter().any(|v| v.abs() == 24.0));
+    }
+
+    #[test]
+    fn adaptation_update_hand_computed() {
+        let cfg = ControllerConfig::paper();
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let before = est;
+        let out = ControlOutput {
+            u: Vec2::new(1.0, 2.0),
+            saturated: false,
+            s: Vec2::new(0.1, -0.2),
+            e: Vec2::zeros(),
+            phi: Vec5::new(1.0, 0.5, 0.0, -0.25, 0.0),
+        };
+        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+        // dW[i][j] = 1e3 * phi_i * s_j * h
+        assert!((est.w[(0, 0)] - before.w[(0, 0)] - 1e3 * 1.0 * 0.1 * 1e-3).abs() < 1e-15);
+        assert!((est.w[(3, 1)] - before.w[(3, 1)] - 1e3 * -0.25 * -0.2 * 1e-3).abs() < 1e-15);
+        // As printed: dG[i][j] = 2.5 * u_i * s_j * h
+        assert!((est.g[(1, 0)] - before.g[(1, 0)] - 2.5 * 2.0 * 0.1 * 1e-3).abs() < 1e-15);
+        let mut est2 = before;
+        let cfg2 = ControllerConfig {
+            g_law: GLaw::Transposed,
+            ..cfg
+        };
+        cfg2.adapt(&mut est2, &out, 1e-3, 1e-6);
+        assert!((est2.g[(1, 0)] - before.g[(1, 0)] - 2.5 * -0.2 * 1.0 * 1e-3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn dead_zone_stops_adaptation() {
+        let cfg = ControllerConfig::paper();
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let before = est;
+        let out = ControlOutput {
+            s: Vec2::new(0.01, 0.015),
+            phi: Vec5::repeat(1.0),
+            u: Vec2::repeat(1.0),
+            ..ControlOutput::default()
+        };
+        assert!(out.s.norm() < cfg.gains.sigma);
+        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::DeadZone);
+        assert_eq!(est, before);
+        let out = ControlOutput {
+            s: Vec2::new(0.02, 0.0),
+            ..out
+        };
+        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+        assert_ne!(est, before);
+    }
+
+    #[test]
+    fn freeze_when_saturated() {
+        let cfg = ControllerConfig {
+            freeze_when_saturated: true,
+            ..ControllerConfig::paper()
+        };
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let out = ControlOutput {
+            s: Vec2::new(1.0, 1.0),
+            phi: Vec5::repeat(1.0),
+            u: Vec2::repeat(24.0),
+            saturated: true,
+            ..ControlOutput::default()
+        };
+        assert_eq!(
+            cfg.adapt(&mut est, &out, 1e-3, 1e-6),
+            Adaptation::FrozenSaturated
+        );
+    }
+
+    #[test]
+    fn singular_update_is_refused() {
+        let mut cfg = ControllerConfig::paper();
+        cfg.gains.gamma2 = Vec2::new(1e9, 1e9);
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let det0 = est.g.determinant().abs();
+        // u s^T chosen so that g + h dG is exactly singular in direction of the first column.
+        let out = ControlOutput {
+            s: Vec2::new(1.0, 0.0),
+            phi: Vec5::zeros(),
+            u: -est.g.column(0).into_owned() / (1e9 * 1e-3) * 1.0,
+            ..ControlOutput::default()
+        };
+        let r = cfg.adapt(
+            &mut est,
+            &out,
+            1e-3,
+            ControllerConfig::SINGULARITY_FRACTION * det0,
+        );
+        assert_eq!(r, Adaptation::Refused);
+        assert_eq!(est, Estimates::nominal(&cfg.p_nom));
+    }
+
+    #[test]
+    fn sigma_bound_matches_model_facts() {
+        assert!((Gains::PAPER.sigma_lower_bound() - 0.0167).abs() < 5e-5);
+        assert!(Gains::PAPER.sigma >= Gains::PAPER.sigma_lower_bound());
+    }
+}

@@ -1,0 +1,192 @@
+//! Integration of eq. (1) over one communication step with the inputs held (zero-order hold).
+
+use crate::Vec2;
+use crate::plant::{PlantParams, acceleration};
+use serde::{Deserialize, Serialize};
+
+/// Plant state `[theta, psi, dtheta, dpsi]` split into angles and rates.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlantState {
+    pub x: Vec2,
+    pub dx: Vec2,
+}
+
+/// `d(t) = amp * sin(omega t)` on both channels: the paper's disturbance, evaluated at every
+/// integrator stage rather than held, because it is part of the plant.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SineDisturbance {
+    pub amp: Vec2,
+    pub omega: f64,
+}
+
+impl SineDisturbance {
+    pub fn at(&self, t: f64) -> Vec2 {
+        self.amp * (self.omega * t).sin()
+    }
+}
+
+/// Everything that is constant over one step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInputs<'a> {
+    pub params: &'a PlantParams,
+    /// Held voltages (already saturated).
+    pub u: Vec2,
+    /// Held external disturbance input.
+    pub d_ext: Vec2,
+    pub d_int: &'a SineDisturbance,
+}
+
+impl StepInputs<'_> {
+    fn derivative(&self, t: f64, s: &PlantState) -> PlantState {
+        let d = self.d_ext + self.d_int.at(t);
+        PlantState {
+            x: s.dx,
+            dx: acceleration(self.params, &s.x, &s.dx, &self.u, &d),
+        }
+    }
+}
+
+fn axpy(s: &PlantState, h: f64, k: &PlantState) -> PlantState {
+    PlantState {
+        x: s.x + k.x * h,
+        dx: s.dx + k.dx * h,
+    }
+}
+
+/// Integration method. RK4 is the default: at h = 1 ms it is accurate to ~1e-13 rad (see
+/// BENCHMARKS.md); Euler and Heun exist for the accuracy-per-cost table and for teaching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    Euler,
+    Heun,
+    Rk4,
+}
+
+impl Method {
+    pub fn from_index(i: i32) -> Option<Self> {
+        match i {
+            1 => Some(Self::Euler),
+            2 => Some(Self::Heun),
+            3 => Some(Self::Rk4),
+            _ => None,
+        }
+    }
+}
+
+fn step_once(method: Method, inp: &StepInputs, t: f64, s: &PlantState, h: f64) -> PlantState {
+    match method {
+        Method::Euler => axpy(s, h, &inp.derivative(t, s)),
+        Method::Heun => {
+            let k1 = inp.derivative(t, s);
+            let k2 = inp.derivative(t + h, &axpy(s, h, &k1));
+            PlantState {
+                x: s.x + (k1.x + k2.x) * (0.5 * h),
+                dx: s.dx + (k1.dx + k2.dx) * (0.5 * h),
+            }
+        }
+        Method::Rk4 => {
+            let k1 = inp.derivative(t, s);
+            let k2 = inp.derivative(t + 0.5 * h, &axpy(s, 0.5 * h, &k1));
+            let k3 = inp.derivative(t + 0.5 * h, &axpy(s, 0.5 * h, &k2));
+            let k4 = inp.derivative(t + h, &axpy(s, h, &k3));
+            let w = h / 6.0;
+            PlantState {
+                x: s.x + (k1.x + (k2.x + k3.x) * 2.0 + k4.x) * w,
+                dx: s.dx + (k1.dx + (k2.dx + k3.dx) * 2.0 + k4.dx) * w,
+            }
+        }
+    }
+}
+
+/// Number of equal substeps so that none exceeds `h_max` (at least one).
+pub fn substeps(h: f64, h_max: f64) -> u64 {
+    let n = (h / h_max * (1.0 - 1e-12)).ceil();
+    if n.is_finite() && n >= 1.0 {
+        n as u64
+    } else {
+        1
+    }
+}
+
+/// Advance `s` from `t` to `t + h` in equal substeps no longer than `h_max`.
+pub fn advance(
+    method: Method,
+    inp: &StepInputs,
+    t: f64,
+    s: &PlantState,
+    h: f64,
+    h_max: f64,
+) -> PlantState {
+    let n = substeps(h, h_max);
+    let dt = h / n as f64;
+    let mut state = *s;
+    for i in 0..n {
+        state = step_once(method, inp, t + i as f64 * dt, &state, dt);
+    }
+    state
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(method: Method, h: f64, t_end: f64) -> PlantState {
+        let p = PlantParams::NOMINAL;
+        let dist = SineDisturbance {
+            amp: Vec2::new(0.75, 0.75),
+            omega: 2.5,
+        };
+        let mut s = PlantState::default();
+        let steps = (t_end / 0.01).round() as usize;
+        for k in 0..steps {
+            let t = k as f64 * 0.01;
+            // Piecewise-constant voltages, as a controller would send them.
+            let u = Vec2::new(0.3 + 0.2 * (3.0 * t).sin(), 3.1 + 0.5 * (2.0 * t).cos());
+            let inp = StepInputs {
+                params: &p,
+                u,
+                d_ext: Vec2::zeros(),
+                d_int: &dist,
+            };
+            s = advance(method, &inp, t, &s, 0.01, h);
+        }
+        s
+    }
+
+    fn err(a: &PlantState, b: &PlantState) -> f64 {
+        (a.x - b.x).abs().max().max((a.dx - b.dx).abs().max())
+    }
+
+    #[test]
+    fn convergence_orders() {
+        let reference = run(Method::Rk4, 1e-5, 2.0);
+        for (method, order) in [
+            (Method::Euler, 1.0),
+            (Method::Heun, 2.0),
+            (Method::Rk4, 4.0),
+        ] {
+            let e1 = err(&run(method, 1e-2, 2.0), &reference);
+            let e2 = err(&run(method, 5e-3, 2.0), &reference);
+            let observed = (e1 / e2).log2();
+            assert!(
+                (observed - order).abs() < 0.3,
+                "{method:?}: observed order {observed}, errors {e1:e} {e2:e}"
+            );
+        }
+    }
+
+    #[test]
+    fn rk4_at_default_step_is_far_below_control_effects() {
+        let reference = run(Method::Rk4, 1e-5, 10.0);
+        let e = err(&run(Method::Rk4, 1e-3, 10.0), &reference);
+        assert!(e < 1e-8, "RK4 at 1 ms: state error {e:e}");
+    }
+
+    #[test]
+    fn substep_count() {
+        assert_eq!(substeps(1e-3, 1e-3), 1);
+        assert_eq!(substeps(1e-3, 4e-4), 3);
+        assert_eq!(substeps(0.3 * 3.0 / 0.9, 1.0), 1);
+        assert_eq!(substeps(1.0, 0.0), 1);
+    }
+}
