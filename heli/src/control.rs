@@ -112,7 +112,7 @@ pub enum ControlError {
 }
 
 /// What the controller sends at one communication point, with the signals users plot.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ControlOutput {
     /// Voltages after clamping to `V_max`: what the plant receives and the adaptation uses.
     pub u: Vec2,

@@ -1,0 +1,643 @@
+//! The C ABI, generic over the model. Each function checks its raw arguments, turns them into
+//! safe Rust values, runs the safe core under `catch_unwind`, and logs whatever went wrong.
+//! `export_fmu!` instantiates these for one model as `#[no_mangle]` symbols.
+#![allow(non_snake_case, clippy::missing_safety_doc)]
+
+use crate::instance::{CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING, Fail, Instance, Res};
+use crate::model::FmuModel;
+use crate::state::{self, State};
+use crate::types::*;
+use std::ffi::{CStr, c_char, c_int};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// Upper bound on array arguments: far above any real use, and it keeps a garbage `nvr` from
+/// turning into an out-of-bounds slice.
+const MAX_ARRAY: usize = 1 << 24;
+
+unsafe fn instance<'a, M: FmuModel>(c: fmi2Component) -> Option<&'a mut Instance<M>> {
+    if c.is_null() || !(c as usize).is_multiple_of(std::mem::align_of::<Instance<M>>()) {
+        return None;
+    }
+    // SAFETY: non-null and aligned; the magic check below rejects freed and foreign instances
+    // produced by this library. The host promises `c` came from our fmi2Instantiate.
+    let inst = unsafe { &mut *(c as *mut Instance<M>) };
+    (inst.magic == Instance::<M>::MAGIC).then_some(inst)
+}
+
+unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    if p.is_null() {
+        return Err(Fail::refuse(format!(
+            "{what} is NULL but its length is {n}"
+        )));
+    }
+    if n > MAX_ARRAY {
+        return Err(Fail::refuse(format!(
+            "{what} length {n} is implausibly large"
+        )));
+    }
+    // SAFETY: non-null, length bounded; the host guarantees n readable elements.
+    Ok(unsafe { std::slice::from_raw_parts(p, n) })
+}
+
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Res<&'a mut [T]> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    if p.is_null() {
+        return Err(Fail::refuse(format!(
+            "{what} is NULL but its length is {n}"
+        )));
+    }
+    if n > MAX_ARRAY {
+        return Err(Fail::refuse(format!(
+            "{what} length {n} is implausibly large"
+        )));
+    }
+    // SAFETY: as above, for n writable elements.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
+}
+
+unsafe fn string(p: fmi2String) -> Option<String> {
+    if p.is_null() {
+        return None;
+    }
+    // SAFETY: the host passes NUL-terminated strings.
+    Some(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+}
+
+fn category(status: Status) -> &'static str {
+    match status {
+        Status::Fatal => CAT_FATAL,
+        Status::Error => CAT_ERROR,
+        _ => CAT_WARNING,
+    }
+}
+
+/// Run `f` on the instance behind `c` if the call is allowed in its state.
+unsafe fn call<M: FmuModel>(
+    c: fmi2Component,
+    fname: &str,
+    mask: u32,
+    f: impl FnOnce(&mut Instance<M>) -> Res,
+) -> Status {
+    // SAFETY: see `instance`.
+    let Some(inst) = (unsafe { instance::<M>(c) }) else {
+        // Nothing to log through: without a valid instance there is no logger.
+        return Status::Error;
+    };
+    if inst.tracing() {
+        inst.log(
+            Status::Ok,
+            CAT_CALLS,
+            &format!("{fname} (state {:?}, t = {})", inst.core.state, inst.time()),
+        );
+    }
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        inst.check_state(fname, mask).and_then(|()| f(inst))
+    }));
+    match r {
+        Ok(Ok(())) => Status::Ok,
+        Ok(Err(fail)) => {
+            inst.log(
+                fail.status,
+                category(fail.status),
+                &format!("{fname}: {}", fail.msg),
+            );
+            if fail.enter_error {
+                inst.core.state = State::Error;
+            }
+            fail.status
+        }
+        Err(_) => {
+            inst.core.state = State::Fatal;
+            inst.log(
+                Status::Fatal,
+                CAT_FATAL,
+                &format!("{fname}: internal error (a panic was caught); this instance is unusable, free it"),
+            );
+            Status::Fatal
+        }
+    }
+}
+
+pub fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+pub fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+/// Log through a callback structure before any instance exists (instantiation errors).
+unsafe fn log_early(cb: *const CallbackFunctions, name: &str, msg: &str) {
+    if cb.is_null() {
+        return;
+    }
+    // SAFETY: non-null pointer to the host's callback structure.
+    let cb = unsafe { *cb };
+    if let Some(logger) = cb.logger {
+        let n = std::ffi::CString::new(name.replace('\0', "")).unwrap_or_default();
+        let t = std::ffi::CString::new(msg.replace('\0', "")).unwrap_or_default();
+        // SAFETY: host logger, valid NUL-terminated strings.
+        unsafe {
+            logger(
+                cb.component_environment,
+                n.as_ptr(),
+                Status::Error,
+                c"logStatusError".as_ptr(),
+                c"%s".as_ptr(),
+                t.as_ptr(),
+            );
+        }
+    }
+}
+
+pub unsafe fn fmi2Instantiate<M: FmuModel>(
+    instance_name: fmi2String,
+    fmu_type: c_int,
+    guid: fmi2String,
+    _resource_location: fmi2String,
+    functions: *const CallbackFunctions,
+    _visible: fmi2Boolean,
+    logging_on: fmi2Boolean,
+) -> fmi2Component {
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: host strings.
+        let name = unsafe { string(instance_name) }.unwrap_or_default();
+        let fail = |msg: String| {
+            // SAFETY: `functions` is checked for NULL inside.
+            unsafe { log_early(functions, &name, &format!("fmi2Instantiate: {msg}")) };
+            std::ptr::null_mut()
+        };
+        if functions.is_null() {
+            return std::ptr::null_mut();
+        }
+        // SAFETY: non-null pointer to the host's callback structure, copied.
+        let cb = unsafe { *functions };
+        if cb.logger.is_none() {
+            return std::ptr::null_mut();
+        }
+        if name.is_empty() {
+            return fail("instanceName is NULL or empty".into());
+        }
+        if fmu_type != FMI2_COSIMULATION {
+            return fail(format!(
+                "fmuType {fmu_type} requested; {} is a Co-Simulation FMU only",
+                M::MODEL_IDENTIFIER
+            ));
+        }
+        // SAFETY: host string.
+        let g = unsafe { string(guid) }.unwrap_or_default();
+        if g != M::GUID {
+            return fail(format!(
+                "GUID {g:?} does not match this binary's {} (modelDescription.xml and binary differ)",
+                M::GUID
+            ));
+        }
+        let inst = Box::new(Instance::<M>::new(&name, cb, logging_on != 0));
+        Box::into_raw(inst) as fmi2Component
+    }));
+    r.unwrap_or(std::ptr::null_mut())
+}
+
+pub unsafe fn fmi2FreeInstance<M: FmuModel>(c: fmi2Component) {
+    // SAFETY: see `instance`.
+    if let Some(inst) = unsafe { instance::<M>(c) } {
+        inst.magic = 0;
+        // SAFETY: allocated by Box::into_raw in fmi2Instantiate, and only freed once (magic).
+        let boxed = unsafe { Box::from_raw(c as *mut Instance<M>) };
+        let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
+    }
+}
+
+pub unsafe fn fmi2SetDebugLogging<M: FmuModel>(
+    c: fmi2Component,
+    on: fmi2Boolean,
+    n: usize,
+    cats: *const fmi2String,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SetDebugLogging", state::SET_DEBUG_LOGGING, |i| {
+            let cats = slice(cats, n, "categories")?;
+            let mut names = Vec::with_capacity(cats.len());
+            for p in cats {
+                names.push(string(*p).ok_or_else(|| Fail::refuse("a category name is NULL"))?);
+            }
+            i.set_debug_logging(on != 0, &names)
+        })
+    }
+}
+
+pub unsafe fn fmi2SetupExperiment<M: FmuModel>(
+    c: fmi2Component,
+    _tol_defined: fmi2Boolean,
+    _tol: fmi2Real,
+    start: fmi2Real,
+    stop_defined: fmi2Boolean,
+    stop: fmi2Real,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SetupExperiment", state::SETUP_EXPERIMENT, |i| {
+            i.setup_experiment(start, (stop_defined != 0).then_some(stop))
+        })
+    }
+}
+
+pub unsafe fn fmi2EnterInitializationMode<M: FmuModel>(c: fmi2Component) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2EnterInitializationMode", state::ENTER_INIT, |i| {
+            i.enter_initialization()
+        })
+    }
+}
+
+pub unsafe fn fmi2ExitInitializationMode<M: FmuModel>(c: fmi2Component) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2ExitInitializationMode", state::EXIT_INIT, |i| {
+            i.exit_initialization()
+        })
+    }
+}
+
+pub unsafe fn fmi2Terminate<M: FmuModel>(c: fmi2Component) -> Status {
+    unsafe { call::<M>(c, "fmi2Terminate", state::TERMINATE, |i| i.terminate()) }
+}
+
+pub unsafe fn fmi2Reset<M: FmuModel>(c: fmi2Component) -> Status {
+    unsafe { call::<M>(c, "fmi2Reset", state::RESET, |i| i.reset()) }
+}
+
+macro_rules! getter {
+    ($fname:ident, $t:ty, $method:ident) => {
+        pub unsafe fn $fname<M: FmuModel>(
+            c: fmi2Component,
+            vr: *const fmi2ValueReference,
+            n: usize,
+            value: *mut $t,
+        ) -> Status {
+            unsafe {
+                call::<M>(c, stringify!($fname), state::GET, |i| {
+                    let vr = slice(vr, n, "vr[]")?;
+                    let value = slice_mut(value, n, "value[]")?;
+                    i.$method(vr, value)
+                })
+            }
+        }
+    };
+}
+
+macro_rules! setter {
+    ($fname:ident, $t:ty, $method:ident) => {
+        pub unsafe fn $fname<M: FmuModel>(
+            c: fmi2Component,
+            vr: *const fmi2ValueReference,
+            n: usize,
+            value: *const $t,
+        ) -> Status {
+            unsafe {
+                call::<M>(c, stringify!($fname), state::SET, |i| {
+                    let vr = slice(vr, n, "vr[]")?;
+                    let value = slice(value, n, "value[]")?;
+                    i.$method(vr, value)
+                })
+            }
+        }
+    };
+}
+
+getter!(fmi2GetReal, fmi2Real, get_real);
+getter!(fmi2GetInteger, fmi2Integer, get_integer);
+getter!(fmi2GetBoolean, fmi2Boolean, get_boolean);
+setter!(fmi2SetReal, fmi2Real, set_real);
+setter!(fmi2SetInteger, fmi2Integer, set_integer);
+setter!(fmi2SetBoolean, fmi2Boolean, set_boolean);
+
+fn no_strings(vr: &[u32]) -> Res {
+    match vr.first() {
+        None => Ok(()),
+        Some(v) => Err(Fail::refuse(format!(
+            "value reference {v} is not a String (this FMU has no String variables)"
+        ))),
+    }
+}
+
+pub unsafe fn fmi2GetString<M: FmuModel>(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: usize,
+    value: *mut fmi2String,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetString", state::GET, |_| {
+            slice_mut(value, n, "value[]")?;
+            no_strings(slice(vr, n, "vr[]")?)
+        })
+    }
+}
+
+pub unsafe fn fmi2SetString<M: FmuModel>(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: usize,
+    value: *const fmi2String,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SetString", state::SET, |_| {
+            slice(value, n, "value[]")?;
+            no_strings(slice(vr, n, "vr[]")?)
+        })
+    }
+}
+
+pub unsafe fn fmi2GetFMUstate<M: FmuModel>(c: fmi2Component, s: *mut fmi2FMUstate) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetFMUstate", state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Err(Fail::refuse("FMUstate is NULL"));
+            }
+            let h = i.get_fmu_state(*s as usize)?;
+            *s = h as fmi2FMUstate;
+            Ok(())
+        })
+    }
+}
+
+pub unsafe fn fmi2SetFMUstate<M: FmuModel>(c: fmi2Component, s: fmi2FMUstate) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SetFMUstate", state::FMU_STATE, |i| {
+            i.set_fmu_state(s as usize)
+        })
+    }
+}
+
+pub unsafe fn fmi2FreeFMUstate<M: FmuModel>(c: fmi2Component, s: *mut fmi2FMUstate) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2FreeFMUstate", state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Ok(());
+            }
+            i.free_fmu_state(*s as usize)?;
+            *s = std::ptr::null_mut();
+            Ok(())
+        })
+    }
+}
+
+pub unsafe fn fmi2SerializedFMUstateSize<M: FmuModel>(
+    c: fmi2Component,
+    s: fmi2FMUstate,
+    size: *mut usize,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SerializedFMUstateSize", state::FMU_STATE, |i| {
+            if size.is_null() {
+                return Err(Fail::refuse("size is NULL"));
+            }
+            *size = i.serialize_fmu_state(s as usize)?.len();
+            Ok(())
+        })
+    }
+}
+
+pub unsafe fn fmi2SerializeFMUstate<M: FmuModel>(
+    c: fmi2Component,
+    s: fmi2FMUstate,
+    buf: *mut fmi2Byte,
+    size: usize,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2SerializeFMUstate", state::FMU_STATE, |i| {
+            let bytes = i.serialize_fmu_state(s as usize)?;
+            if size < bytes.len() {
+                return Err(Fail::refuse(format!(
+                    "buffer of {size} bytes is smaller than the state ({} bytes)",
+                    bytes.len()
+                )));
+            }
+            let out = slice_mut(buf as *mut u8, bytes.len(), "serializedState")?;
+            out.copy_from_slice(&bytes);
+            Ok(())
+        })
+    }
+}
+
+pub unsafe fn fmi2DeSerializeFMUstate<M: FmuModel>(
+    c: fmi2Component,
+    buf: *const fmi2Byte,
+    size: usize,
+    s: *mut fmi2FMUstate,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2DeSerializeFMUstate", state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Err(Fail::refuse("FMUstate is NULL"));
+            }
+            if size == 0 {
+                return Err(Fail::refuse("serialized FMU state of 0 bytes"));
+            }
+            let bytes = slice(buf as *const u8, size, "serializedState")?;
+            let h = i.deserialize_fmu_state(bytes, *s as usize)?;
+            *s = h as fmi2FMUstate;
+            Ok(())
+        })
+    }
+}
+
+pub unsafe fn fmi2GetDirectionalDerivative<M: FmuModel>(
+    c: fmi2Component,
+    _u: *const fmi2ValueReference,
+    _nu: usize,
+    _k: *const fmi2ValueReference,
+    _nk: usize,
+    _dk: *const fmi2Real,
+    _du: *mut fmi2Real,
+) -> Status {
+    unsafe {
+        call::<M>(
+            c,
+            "fmi2GetDirectionalDerivative",
+            state::DIRECTIONAL_DERIVATIVE,
+            |_| {
+                Err(Fail::refuse(
+                    "not supported (providesDirectionalDerivative=\"false\")",
+                ))
+            },
+        )
+    }
+}
+
+pub unsafe fn fmi2SetRealInputDerivatives<M: FmuModel>(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _n: usize,
+    _order: *const fmi2Integer,
+    _value: *const fmi2Real,
+) -> Status {
+    unsafe {
+        call::<M>(
+            c,
+            "fmi2SetRealInputDerivatives",
+            state::SET_INPUT_DERIVATIVES,
+            |_| {
+                Err(Fail::refuse(
+                    "not supported (canInterpolateInputs=\"false\"): inputs are held over a step",
+                ))
+            },
+        )
+    }
+}
+
+pub unsafe fn fmi2GetRealOutputDerivatives<M: FmuModel>(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _n: usize,
+    _order: *const fmi2Integer,
+    _value: *mut fmi2Real,
+) -> Status {
+    unsafe {
+        call::<M>(
+            c,
+            "fmi2GetRealOutputDerivatives",
+            state::GET_OUTPUT_DERIVATIVES,
+            |_| {
+                Err(Fail::refuse(
+                    "not supported (maxOutputDerivativeOrder=\"0\")",
+                ))
+            },
+        )
+    }
+}
+
+pub unsafe fn fmi2DoStep<M: FmuModel>(
+    c: fmi2Component,
+    t: fmi2Real,
+    h: fmi2Real,
+    _no_set_prior: fmi2Boolean,
+) -> Status {
+    unsafe { call::<M>(c, "fmi2DoStep", state::DO_STEP, |i| i.do_step(t, h)) }
+}
+
+pub unsafe fn fmi2CancelStep<M: FmuModel>(c: fmi2Component) -> Status {
+    // Steps are synchronous, so the instance is never in StepInProgress: the state check fails.
+    unsafe { call::<M>(c, "fmi2CancelStep", state::CANCEL_STEP, |_| Ok(())) }
+}
+
+pub unsafe fn fmi2GetStatus<M: FmuModel>(
+    c: fmi2Component,
+    kind: c_int,
+    value: *mut c_int,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetStatus", state::GET_STATUS, |_| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            match kind {
+                DO_STEP_STATUS => {
+                    *value = Status::Ok as c_int;
+                    Ok(())
+                }
+                _ => Err(Fail::discard(format!(
+                    "status kind {kind} is not available from fmi2GetStatus"
+                ))),
+            }
+        })
+    }
+}
+
+pub unsafe fn fmi2GetRealStatus<M: FmuModel>(
+    c: fmi2Component,
+    kind: c_int,
+    value: *mut fmi2Real,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetRealStatus", state::GET_STATUS, |i| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            match kind {
+                LAST_SUCCESSFUL_TIME => {
+                    *value = i.time();
+                    Ok(())
+                }
+                _ => Err(Fail::discard(format!(
+                    "status kind {kind} is not available from fmi2GetRealStatus"
+                ))),
+            }
+        })
+    }
+}
+
+pub unsafe fn fmi2GetIntegerStatus<M: FmuModel>(
+    c: fmi2Component,
+    kind: c_int,
+    value: *mut fmi2Integer,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetIntegerStatus", state::GET_STATUS, |_| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            Err(Fail::discard(format!(
+                "status kind {kind} is not available from fmi2GetIntegerStatus"
+            )))
+        })
+    }
+}
+
+pub unsafe fn fmi2GetBooleanStatus<M: FmuModel>(
+    c: fmi2Component,
+    kind: c_int,
+    value: *mut fmi2Boolean,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetBooleanStatus", state::GET_STATUS, |_| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            match kind {
+                TERMINATED => {
+                    // The slave never asks the master to end the simulation.
+                    *value = 0;
+                    Ok(())
+                }
+                _ => Err(Fail::discard(format!(
+                    "status kind {kind} is not available from fmi2GetBooleanStatus"
+                ))),
+            }
+        })
+    }
+}
+
+pub unsafe fn fmi2GetStringStatus<M: FmuModel>(
+    c: fmi2Component,
+    kind: c_int,
+    value: *mut fmi2String,
+) -> Status {
+    unsafe {
+        call::<M>(c, "fmi2GetStringStatus", state::GET_STATUS, |_| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            Err(Fail::discard(format!(
+                "status kind {kind} is not available (no asynchronous steps)"
+            )))
+        })
+    }
+}
+
+/// Model Exchange entry points: exported so that importers resolving every fmi2 symbol load
+/// the library, but this is a Co-Simulation-only FMU.
+pub unsafe fn model_exchange_stub<M: FmuModel>(c: fmi2Component, fname: &str) -> Status {
+    unsafe {
+        call::<M>(c, fname, u32::MAX, |_| {
+            Err(Fail::refuse(format!(
+                "{} is a Co-Simulation FMU: Model Exchange functions are not available",
+                M::MODEL_IDENTIFIER
+            )))
+        })
+    }
+}

@@ -1,0 +1,536 @@
+//! One FMU instance: the safe core behind the C ABI.
+
+use crate::model::{FmuModel, Log};
+use crate::state::State;
+use crate::types::{CallbackFunctions, Status, fmi2ComponentEnvironment};
+use crate::vars::{Causality, Values, VarInfo, VarType, Variability};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::ffi::CString;
+
+pub const CAT_EVENTS: &str = "logEvents";
+pub const CAT_WARNING: &str = "logStatusWarning";
+pub const CAT_ERROR: &str = "logStatusError";
+pub const CAT_FATAL: &str = "logStatusFatal";
+pub const CAT_CALLS: &str = "logFmiCalls";
+
+/// Why a call failed. `enter_error` distinguishes a refused call (bad argument, wrong state:
+/// nothing changed, the instance stays where it was) from a failed computation (the instance
+/// enters the Error state and needs fmi2Reset, fmi2SetFMUstate or fmi2FreeInstance).
+#[derive(Debug)]
+pub struct Fail {
+    pub status: Status,
+    pub msg: String,
+    pub enter_error: bool,
+}
+
+impl Fail {
+    pub fn refuse(msg: impl Into<String>) -> Self {
+        Self {
+            status: Status::Error,
+            msg: msg.into(),
+            enter_error: false,
+        }
+    }
+
+    pub fn failed(msg: impl Into<String>) -> Self {
+        Self {
+            status: Status::Error,
+            msg: msg.into(),
+            enter_error: true,
+        }
+    }
+
+    pub fn discard(msg: impl Into<String>) -> Self {
+        Self {
+            status: Status::Discard,
+            msg: msg.into(),
+            enter_error: false,
+        }
+    }
+}
+
+pub type Res<T = ()> = Result<T, Fail>;
+
+/// The restorable part of an instance: what an FMU state holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(bound = "M: FmuModel")]
+pub struct Core<M: FmuModel> {
+    pub state: State,
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub values: Values,
+    pub model: M,
+    pub dirty: bool,
+}
+
+impl<M: FmuModel> Core<M> {
+    pub fn fresh() -> Self {
+        Self {
+            state: State::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            values: Values::from_start(M::VARIABLES),
+            model: M::new(),
+            dirty: true,
+        }
+    }
+}
+
+pub struct Instance<M: FmuModel> {
+    /// Checked on every call, cleared on free: a stale or foreign pointer is caught instead of
+    /// being used (best effort; a truly random pointer cannot be made safe).
+    pub(crate) magic: u64,
+    name: CString,
+    callbacks: CallbackFunctions,
+    logging_on: bool,
+    enabled: Vec<bool>,
+    pub core: Core<M>,
+    saved: BTreeMap<usize, Core<M>>,
+    next_handle: usize,
+}
+
+/// FNV-1a of the GUID: differs per FMU, so a plant instance handed to the controller's
+/// functions is refused.
+pub const fn magic_of(guid: &str) -> u64 {
+    let mut rest = guid.as_bytes();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    while let [b, tail @ ..] = rest {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        rest = tail;
+    }
+    h
+}
+
+fn cstring(s: &str) -> CString {
+    CString::new(s.replace('\0', "\\0")).unwrap_or_default()
+}
+
+fn ty_name(t: VarType) -> &'static str {
+    match t {
+        VarType::Real => "Real",
+        VarType::Integer => "Integer/Enumeration",
+        VarType::Boolean => "Boolean",
+    }
+}
+
+/// May `var` be set in `st`? (FMI 2.0 section 4.2.4, the conditions on fmi2SetXXX.)
+pub fn settable(var: &VarInfo, st: State) -> bool {
+    use State::*;
+    match (var.causality, var.variability) {
+        (_, Variability::Constant) => false,
+        (Causality::Input, _) => matches!(st, Instantiated | InitializationMode | StepComplete),
+        (Causality::Parameter, Variability::Fixed) => {
+            matches!(st, Instantiated | InitializationMode)
+        }
+        (Causality::Parameter, Variability::Tunable) => {
+            matches!(st, Instantiated | InitializationMode | StepComplete)
+        }
+        _ => false,
+    }
+}
+
+impl<M: FmuModel> Instance<M> {
+    pub const MAGIC: u64 = magic_of(M::GUID);
+
+    pub fn new(name: &str, callbacks: CallbackFunctions, logging_on: bool) -> Self {
+        Self {
+            magic: Self::MAGIC,
+            name: cstring(name),
+            callbacks,
+            logging_on,
+            enabled: vec![true; M::LOG_CATEGORIES.len()],
+            core: Core::fresh(),
+            saved: BTreeMap::new(),
+            next_handle: 1,
+        }
+    }
+
+    fn category_enabled(&self, category: &str) -> bool {
+        M::LOG_CATEGORIES
+            .iter()
+            .position(|c| *c == category)
+            .and_then(|i| self.enabled.get(i).copied())
+            .unwrap_or(true)
+    }
+
+    /// Whether a call trace would be printed (checked before formatting one).
+    pub fn tracing(&self) -> bool {
+        self.logging_on && self.category_enabled(CAT_CALLS)
+    }
+
+    /// Send one message to the host. Errors and fatals are always reported; the rest only with
+    /// logging on and the category enabled. The text travels as the argument of "%s", never as
+    /// the format string.
+    pub fn log(&self, status: Status, category: &str, msg: &str) {
+        let always = status >= Status::Error;
+        if !(always || self.logging_on && self.category_enabled(category)) {
+            return;
+        }
+        let Some(logger) = self.callbacks.logger else {
+            return;
+        };
+        let cat = cstring(category);
+        let text = cstring(msg);
+        let env: fmi2ComponentEnvironment = self.callbacks.component_environment;
+        // SAFETY: the logger was supplied by the host at instantiation for this purpose; every
+        // pointer passed is a valid NUL-terminated string that outlives the call.
+        unsafe {
+            logger(
+                env,
+                self.name.as_ptr(),
+                status,
+                cat.as_ptr(),
+                c"%s".as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+
+    pub fn flush(&self, log: Log) {
+        for w in &log.warnings {
+            self.log(Status::Warning, CAT_WARNING, w);
+        }
+        for e in &log.events {
+            self.log(Status::Ok, CAT_EVENTS, e);
+        }
+    }
+
+    pub fn check_state(&self, fname: &str, mask: u32) -> Res {
+        if mask & self.core.state.bit() != 0 {
+            Ok(())
+        } else {
+            Err(Fail::refuse(format!(
+                "{fname} is not allowed in state {:?} (allowed in: {})",
+                self.core.state,
+                State::names(mask)
+            )))
+        }
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[String]) -> Res {
+        let mut idx = Vec::with_capacity(categories.len());
+        for c in categories {
+            match M::LOG_CATEGORIES.iter().position(|k| k == c) {
+                Some(i) => idx.push(i),
+                None => {
+                    return Err(Fail::refuse(format!(
+                        "unknown log category {c:?} (known: {})",
+                        M::LOG_CATEGORIES.join(", ")
+                    )));
+                }
+            }
+        }
+        self.logging_on = on;
+        if idx.is_empty() {
+            self.enabled.iter_mut().for_each(|e| *e = on);
+        } else {
+            for i in idx {
+                if let Some(e) = self.enabled.get_mut(i) {
+                    *e = on;
+                }
+            }
+            // Turning one category on turns logging on; the others keep their setting.
+            self.logging_on = on || self.enabled.iter().any(|e| *e);
+        }
+        Ok(())
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Res {
+        if !start.is_finite() {
+            return Err(Fail::refuse(format!("startTime = {start} is not finite")));
+        }
+        if let Some(s) = stop
+            && !(s.is_finite() && s >= start)
+        {
+            return Err(Fail::refuse(format!(
+                "stopTime = {s} must be finite and >= startTime = {start}"
+            )));
+        }
+        self.core.start_time = start;
+        self.core.time = start;
+        self.core.stop_time = stop;
+        Ok(())
+    }
+
+    pub fn enter_initialization(&mut self) -> Res {
+        self.core.state = State::InitializationMode;
+        Ok(())
+    }
+
+    fn calculate_if_dirty(&mut self) -> Res {
+        if !self.core.dirty {
+            return Ok(());
+        }
+        let mut log = Log::default();
+        let initializing = self.core.state == State::InitializationMode;
+        let c = &mut self.core;
+        let r = c
+            .model
+            .calculate(&mut c.values, c.time, initializing, &mut log);
+        self.flush(log);
+        r.map_err(Fail::failed)?;
+        self.core.dirty = false;
+        Ok(())
+    }
+
+    pub fn exit_initialization(&mut self) -> Res {
+        let mut log = Log::default();
+        let c = &mut self.core;
+        let r = c.model.initialize(&mut c.values, c.start_time, &mut log);
+        self.flush(log);
+        r.map_err(Fail::failed)?;
+        self.core.state = State::StepComplete;
+        self.core.dirty = true;
+        self.calculate_if_dirty()
+    }
+
+    pub fn terminate(&mut self) -> Res {
+        self.core.state = State::Terminated;
+        Ok(())
+    }
+
+    /// Back to the start values and the Instantiated state. Saved FMU states survive (the
+    /// standard ties them to the instance, not to a run).
+    pub fn reset(&mut self) -> Res {
+        self.core = Core::fresh();
+        Ok(())
+    }
+
+    fn var(vr: u32, want: VarType) -> Res<&'static VarInfo> {
+        let v = M::VARIABLES
+            .get(vr as usize)
+            .ok_or_else(|| Fail::refuse(format!("unknown value reference {vr}")))?;
+        if v.ty != want {
+            return Err(Fail::refuse(format!(
+                "value reference {vr} ({}) is a {}, not a {}",
+                v.name,
+                ty_name(v.ty),
+                ty_name(want)
+            )));
+        }
+        Ok(v)
+    }
+
+    fn check_settable(&self, v: &VarInfo) -> Res {
+        if settable(v, self.core.state) {
+            Ok(())
+        } else {
+            Err(Fail::refuse(format!(
+                "{} ({:?}, {:?}) cannot be set in state {:?}",
+                v.name, v.causality, v.variability, self.core.state
+            )))
+        }
+    }
+
+    fn check_range(v: &VarInfo, x: f64) -> Res {
+        if x < v.min || x > v.max {
+            return Err(Fail::refuse(format!(
+                "{} = {x} is outside [{}, {}]",
+                v.name, v.min, v.max
+            )));
+        }
+        Ok(())
+    }
+
+    fn prepare_get(&mut self) -> Res {
+        if matches!(
+            self.core.state,
+            State::InitializationMode | State::StepComplete
+        ) {
+            self.calculate_if_dirty()?;
+        }
+        Ok(())
+    }
+
+    pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
+        self.prepare_get()?;
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            Self::var(*vr, VarType::Real)?;
+            *o = self.core.values.r(*vr);
+        }
+        Ok(())
+    }
+
+    pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {
+        self.prepare_get()?;
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            Self::var(*vr, VarType::Integer)?;
+            *o = self.core.values.i(*vr);
+        }
+        Ok(())
+    }
+
+    pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {
+        self.prepare_get()?;
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            Self::var(*vr, VarType::Boolean)?;
+            *o = i32::from(self.core.values.b(*vr));
+        }
+        Ok(())
+    }
+
+    /// All values are checked before any is written: a rejected call changes nothing.
+    pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Res {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let v = Self::var(*vr, VarType::Real)?;
+            self.check_settable(v)?;
+            if !x.is_finite() {
+                return Err(Fail::refuse(format!(
+                    "{} = {x} rejected: not a finite number",
+                    v.name
+                )));
+            }
+            Self::check_range(v, *x)?;
+            M::check_real(*vr, *x)
+                .map_err(|e| Fail::refuse(format!("{} = {x} rejected: {e}", v.name)))?;
+        }
+        for (vr, x) in vrs.iter().zip(vals) {
+            self.core.values.set_r(*vr, *x);
+        }
+        self.core.dirty |= !vrs.is_empty();
+        Ok(())
+    }
+
+    pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Res {
+        for (vr, x) in vrs.iter().zip(vals) {
+            let v = Self::var(*vr, VarType::Integer)?;
+            self.check_settable(v)?;
+            Self::check_range(v, f64::from(*x))?;
+        }
+        for (vr, x) in vrs.iter().zip(vals) {
+            self.core.values.set_i(*vr, *x);
+        }
+        self.core.dirty |= !vrs.is_empty();
+        Ok(())
+    }
+
+    pub fn set_boolean(&mut self, vrs: &[u32], vals: &[i32]) -> Res {
+        for vr in vrs {
+            let v = Self::var(*vr, VarType::Boolean)?;
+            self.check_settable(v)?;
+        }
+        for (vr, x) in vrs.iter().zip(vals) {
+            self.core.values.set_b(*vr, *x != 0);
+        }
+        self.core.dirty |= !vrs.is_empty();
+        Ok(())
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Res {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Fail::refuse(format!(
+                "communicationStepSize = {h} must be finite and > 0"
+            )));
+        }
+        let now = self.core.time;
+        // Importers accumulate rounding (2.950000000003 for 2.95): accept a relative 1e-9.
+        let tol = 1e-9 * now.abs().max(h).max(1.0);
+        if !t.is_finite() || (t - now).abs() > tol {
+            return Err(Fail::refuse(format!(
+                "currentCommunicationPoint = {t} does not match the FMU's time {now}"
+            )));
+        }
+        if let Some(stop) = self.core.stop_time
+            && t + h > stop + 1e-9 * stop.abs().max(1.0)
+        {
+            return Err(Fail::refuse(format!(
+                "a step from {t} by {h} goes past stopTime = {stop}"
+            )));
+        }
+        self.calculate_if_dirty()?;
+        let mut log = Log::default();
+        let c = &mut self.core;
+        let r = c.model.do_step(&mut c.values, t, h, &mut log);
+        self.flush(log);
+        r.map_err(|e| Fail::failed(format!("step from t = {t} by {h} failed: {e}")))?;
+        self.core.time = t + h;
+        self.core.dirty = true;
+        Ok(())
+    }
+
+    // ---- FMU state -------------------------------------------------------------------------
+
+    fn handle_of(ptr: usize) -> Option<usize> {
+        (ptr != 0).then_some(ptr)
+    }
+
+    /// Save the current state into `existing` (if it is one of ours) or a new handle.
+    pub fn get_fmu_state(&mut self, existing: usize) -> Res<usize> {
+        let snapshot = self.core.clone();
+        self.store(existing, snapshot)
+    }
+
+    fn store(&mut self, existing: usize, snapshot: Core<M>) -> Res<usize> {
+        match Self::handle_of(existing) {
+            Some(h) => match self.saved.get_mut(&h) {
+                Some(slot) => {
+                    *slot = snapshot;
+                    Ok(h)
+                }
+                None => Err(Fail::refuse(format!(
+                    "FMU state {existing:#x} is not one this instance handed out (pass NULL to get a new one)"
+                ))),
+            },
+            None => {
+                let h = self.next_handle;
+                self.next_handle += 1;
+                self.saved.insert(h, snapshot);
+                Ok(h)
+            }
+        }
+    }
+
+    fn saved(&self, handle: usize) -> Res<&Core<M>> {
+        self.saved.get(&handle).ok_or_else(|| {
+            Fail::refuse(format!(
+                "FMU state {handle:#x} is not a live state of this instance"
+            ))
+        })
+    }
+
+    pub fn set_fmu_state(&mut self, handle: usize) -> Res {
+        self.core = self.saved(handle)?.clone();
+        Ok(())
+    }
+
+    pub fn free_fmu_state(&mut self, handle: usize) -> Res {
+        if handle == 0 {
+            return Ok(());
+        }
+        self.saved.remove(&handle).map(|_| ()).ok_or_else(|| {
+            Fail::refuse(format!(
+                "FMU state {handle:#x} is not a live state of this instance"
+            ))
+        })
+    }
+
+    pub fn saved_count(&self) -> usize {
+        self.saved.len()
+    }
+
+    pub fn serialize_fmu_state(&self, handle: usize) -> Res<Vec<u8>> {
+        crate::blob::encode(M::GUID, self.saved(handle)?)
+    }
+
+    pub fn deserialize_fmu_state(&mut self, bytes: &[u8], existing: usize) -> Res<usize> {
+        let core: Core<M> = crate::blob::decode(M::GUID, bytes)?;
+        if !core.values.is_consistent_with(M::VARIABLES)
+            || !core.time.is_finite()
+            || !core.start_time.is_finite()
+            || core.state == State::StepInProgress
+        {
+            return Err(Fail::refuse(
+                "serialized FMU state is inconsistent with this FMU's variables",
+            ));
+        }
+        self.store(existing, core)
+    }
+
+    pub fn time(&self) -> f64 {
+        self.core.time
+    }
+}

@@ -1,0 +1,371 @@
+//! A generic FMI 2.0 Co-Simulation export layer.
+//!
+//! An FMU crate implements [`FmuModel`] (start values come from the generated variable table,
+//! physics from the model) and calls [`export_fmu!`] once. This crate owns everything an
+//! importer touches: the C types, all 34 common + Co-Simulation functions (and the 10 Model
+//! Exchange ones as error stubs), the state machine of FMI 2.0 section 4.2.4, argument checks,
+//! logging through the host's callback, FMU state get/set/serialize, and panic containment.
+//! All `unsafe` code of the workspace is in this crate.
+
+#![allow(unsafe_code)]
+
+pub mod blob;
+pub mod ffi;
+pub mod instance;
+pub mod model;
+pub mod state;
+pub mod types;
+pub mod vars;
+
+pub use model::{FmuModel, Log};
+pub use vars::{Causality, Values, VarInfo, VarType, Variability};
+
+/// Export the FMI 2.0 C ABI for `$model` from the calling `cdylib`.
+///
+/// Each generated symbol is a one-line forward to the generic function in [`ffi`]; the calling
+/// crate can keep `#![deny(unsafe_code)]` because the expansion allows it locally.
+#[macro_export]
+macro_rules! export_fmu {
+    ($model:ty) => {
+        #[allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
+        mod fmi2_exports {
+            use super::*;
+            use std::ffi::{c_char, c_int};
+            use $crate::ffi;
+            use $crate::types::*;
+            type M = $model;
+
+            #[unsafe(no_mangle)]
+            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+                ffi::fmi2GetTypesPlatform()
+            }
+            #[unsafe(no_mangle)]
+            pub extern "C" fn fmi2GetVersion() -> *const c_char {
+                ffi::fmi2GetVersion()
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetDebugLogging(
+                c: fmi2Component,
+                on: fmi2Boolean,
+                n: usize,
+                cats: *const fmi2String,
+            ) -> Status {
+                unsafe { ffi::fmi2SetDebugLogging::<M>(c, on, n, cats) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Instantiate(
+                name: fmi2String,
+                ty: c_int,
+                guid: fmi2String,
+                res: fmi2String,
+                cb: *const CallbackFunctions,
+                visible: fmi2Boolean,
+                logging: fmi2Boolean,
+            ) -> fmi2Component {
+                unsafe { ffi::fmi2Instantiate::<M>(name, ty, guid, res, cb, visible, logging) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+                unsafe { ffi::fmi2FreeInstance::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetupExperiment(
+                c: fmi2Component,
+                td: fmi2Boolean,
+                tol: fmi2Real,
+                start: fmi2Real,
+                sd: fmi2Boolean,
+                stop: fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2SetupExperiment::<M>(c, td, tol, start, sd, stop) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> Status {
+                unsafe { ffi::fmi2EnterInitializationMode::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> Status {
+                unsafe { ffi::fmi2ExitInitializationMode::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> Status {
+                unsafe { ffi::fmi2Terminate::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> Status {
+                unsafe { ffi::fmi2Reset::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetReal(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *mut fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2GetReal::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetInteger(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *mut fmi2Integer,
+            ) -> Status {
+                unsafe { ffi::fmi2GetInteger::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetBoolean(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *mut fmi2Boolean,
+            ) -> Status {
+                unsafe { ffi::fmi2GetBoolean::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetString(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *mut fmi2String,
+            ) -> Status {
+                unsafe { ffi::fmi2GetString::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetReal(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *const fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2SetReal::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetInteger(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *const fmi2Integer,
+            ) -> Status {
+                unsafe { ffi::fmi2SetInteger::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetBoolean(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *const fmi2Boolean,
+            ) -> Status {
+                unsafe { ffi::fmi2SetBoolean::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetString(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                v: *const fmi2String,
+            ) -> Status {
+                unsafe { ffi::fmi2SetString::<M>(c, vr, n, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetFMUstate(
+                c: fmi2Component,
+                s: *mut fmi2FMUstate,
+            ) -> Status {
+                unsafe { ffi::fmi2GetFMUstate::<M>(c, s) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, s: fmi2FMUstate) -> Status {
+                unsafe { ffi::fmi2SetFMUstate::<M>(c, s) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2FreeFMUstate(
+                c: fmi2Component,
+                s: *mut fmi2FMUstate,
+            ) -> Status {
+                unsafe { ffi::fmi2FreeFMUstate::<M>(c, s) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+                c: fmi2Component,
+                s: fmi2FMUstate,
+                size: *mut usize,
+            ) -> Status {
+                unsafe { ffi::fmi2SerializedFMUstateSize::<M>(c, s, size) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(
+                c: fmi2Component,
+                s: fmi2FMUstate,
+                buf: *mut fmi2Byte,
+                size: usize,
+            ) -> Status {
+                unsafe { ffi::fmi2SerializeFMUstate::<M>(c, s, buf, size) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+                c: fmi2Component,
+                buf: *const fmi2Byte,
+                size: usize,
+                s: *mut fmi2FMUstate,
+            ) -> Status {
+                unsafe { ffi::fmi2DeSerializeFMUstate::<M>(c, buf, size, s) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+                c: fmi2Component,
+                u: *const fmi2ValueReference,
+                nu: usize,
+                k: *const fmi2ValueReference,
+                nk: usize,
+                dk: *const fmi2Real,
+                du: *mut fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2GetDirectionalDerivative::<M>(c, u, nu, k, nk, dk, du) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                o: *const fmi2Integer,
+                v: *const fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2SetRealInputDerivatives::<M>(c, vr, n, o, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+                c: fmi2Component,
+                vr: *const fmi2ValueReference,
+                n: usize,
+                o: *const fmi2Integer,
+                v: *mut fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2GetRealOutputDerivatives::<M>(c, vr, n, o, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2DoStep(
+                c: fmi2Component,
+                t: fmi2Real,
+                h: fmi2Real,
+                nsp: fmi2Boolean,
+            ) -> Status {
+                unsafe { ffi::fmi2DoStep::<M>(c, t, h, nsp) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> Status {
+                unsafe { ffi::fmi2CancelStep::<M>(c) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetStatus(
+                c: fmi2Component,
+                k: c_int,
+                v: *mut c_int,
+            ) -> Status {
+                unsafe { ffi::fmi2GetStatus::<M>(c, k, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetRealStatus(
+                c: fmi2Component,
+                k: c_int,
+                v: *mut fmi2Real,
+            ) -> Status {
+                unsafe { ffi::fmi2GetRealStatus::<M>(c, k, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(
+                c: fmi2Component,
+                k: c_int,
+                v: *mut fmi2Integer,
+            ) -> Status {
+                unsafe { ffi::fmi2GetIntegerStatus::<M>(c, k, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetBooleanStatus(
+                c: fmi2Component,
+                k: c_int,
+                v: *mut fmi2Boolean,
+            ) -> Status {
+                unsafe { ffi::fmi2GetBooleanStatus::<M>(c, k, v) }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetStringStatus(
+                c: fmi2Component,
+                k: c_int,
+                v: *mut fmi2String,
+            ) -> Status {
+                unsafe { ffi::fmi2GetStringStatus::<M>(c, k, v) }
+            }
+
+            // Model Exchange: error stubs.
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2EnterEventMode") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2NewDiscreteStates(
+                c: fmi2Component,
+                _e: *mut EventInfo,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2NewDiscreteStates") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2EnterContinuousTimeMode") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+                c: fmi2Component,
+                _n: fmi2Boolean,
+                _e: *mut fmi2Boolean,
+                _t: *mut fmi2Boolean,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2CompletedIntegratorStep") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetTime(c: fmi2Component, _t: fmi2Real) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2SetTime") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2SetContinuousStates(
+                c: fmi2Component,
+                _x: *const fmi2Real,
+                _n: usize,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2SetContinuousStates") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetDerivatives(
+                c: fmi2Component,
+                _x: *mut fmi2Real,
+                _n: usize,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetDerivatives") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetEventIndicators(
+                c: fmi2Component,
+                _x: *mut fmi2Real,
+                _n: usize,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetEventIndicators") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetContinuousStates(
+                c: fmi2Component,
+                _x: *mut fmi2Real,
+                _n: usize,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetContinuousStates") }
+            }
+            #[unsafe(no_mangle)]
+            pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
+                c: fmi2Component,
+                _x: *mut fmi2Real,
+                _n: usize,
+            ) -> Status {
+                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetNominalsOfContinuousStates") }
+            }
+        }
+    };
+}

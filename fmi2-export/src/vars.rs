@@ -1,0 +1,104 @@
+//! The variable table (generated from the model description) and the value store.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VarType {
+    Real,
+    /// Integer and Enumeration (both travel through fmi2Get/SetInteger).
+    Integer,
+    Boolean,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    CalculatedParameter,
+    Input,
+    Output,
+    Local,
+    Independent,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variability {
+    Constant,
+    Fixed,
+    Tunable,
+    Discrete,
+    Continuous,
+}
+
+/// One `ScalarVariable`. Value references are dense (`vr` = position), so the table is indexed
+/// by value reference directly.
+#[derive(Debug, Clone, Copy)]
+pub struct VarInfo {
+    pub name: &'static str,
+    pub vr: u32,
+    pub ty: VarType,
+    pub causality: Causality,
+    pub variability: Variability,
+    pub start: Option<f64>,
+    /// Inclusive bounds (Enumerations: the item range); infinite when absent.
+    pub min: f64,
+    pub max: f64,
+}
+
+/// All variable values, indexed by value reference. Each vector spans every reference; only the
+/// slots of the variable's own type are meaningful. Tiny (tens of entries), so simplicity wins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Values {
+    pub real: Vec<f64>,
+    pub int: Vec<i32>,
+    pub boolean: Vec<bool>,
+}
+
+impl Values {
+    /// Start values from the table; variables without a start are 0 / false.
+    pub fn from_start(vars: &[VarInfo]) -> Self {
+        let s = |v: &VarInfo| v.start.unwrap_or(0.0);
+        Self {
+            real: vars.iter().map(s).collect(),
+            int: vars.iter().map(|v| s(v) as i32).collect(),
+            boolean: vars.iter().map(|v| s(v) != 0.0).collect(),
+        }
+    }
+
+    pub fn r(&self, vr: u32) -> f64 {
+        self.real.get(vr as usize).copied().unwrap_or(0.0)
+    }
+
+    pub fn i(&self, vr: u32) -> i32 {
+        self.int.get(vr as usize).copied().unwrap_or(0)
+    }
+
+    pub fn b(&self, vr: u32) -> bool {
+        self.boolean.get(vr as usize).copied().unwrap_or(false)
+    }
+
+    pub fn set_r(&mut self, vr: u32, v: f64) {
+        if let Some(x) = self.real.get_mut(vr as usize) {
+            *x = v;
+        }
+    }
+
+    pub fn set_i(&mut self, vr: u32, v: i32) {
+        if let Some(x) = self.int.get_mut(vr as usize) {
+            *x = v;
+        }
+    }
+
+    pub fn set_b(&mut self, vr: u32, v: bool) {
+        if let Some(x) = self.boolean.get_mut(vr as usize) {
+            *x = v;
+        }
+    }
+
+    /// Whether this store fits the table and holds only finite reals (checked on deserialize).
+    pub fn is_consistent_with(&self, vars: &[VarInfo]) -> bool {
+        self.real.len() == vars.len()
+            && self.int.len() == vars.len()
+            && self.boolean.len() == vars.len()
+            && self.real.iter().all(|x| x.is_finite())
+    }
+}

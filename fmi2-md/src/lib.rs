@@ -1,0 +1,452 @@
+//! The model descriptions in `modelDescription/` are the single source of truth for variables.
+//! This crate turns one into what the rest of the build needs: the GUID (a hash of the file, so
+//! it changes whenever the interface does), the Rust variable table each FMU crate compiles in
+//! (`build.rs`), the packaged XML, and `documentation/index.html`.
+#![forbid(unsafe_code)]
+
+use sha2::{Digest, Sha256};
+use std::fmt::Write as _;
+
+/// The source files carry this placeholder where the derived GUID goes.
+pub const GUID_PLACEHOLDER: &str = "@GUID@";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Real,
+    Integer,
+    Boolean,
+    Enumeration,
+}
+
+#[derive(Debug, Clone)]
+pub struct Variable {
+    pub index: usize,
+    pub name: String,
+    pub vr: u32,
+    pub description: String,
+    pub causality: String,
+    pub variability: String,
+    pub initial: Option<String>,
+    pub kind: Kind,
+    pub declared_type: Option<String>,
+    pub start: Option<String>,
+    pub unit: Option<String>,
+    pub min: Option<f64>,
+    pub max: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct EnumItem {
+    pub name: String,
+    pub value: i64,
+    pub description: String,
+}
+
+#[derive(Debug, Clone)]
+pub struct SimpleType {
+    pub name: String,
+    pub unit: Option<String>,
+    pub items: Vec<EnumItem>,
+}
+
+#[derive(Debug, Clone)]
+pub struct ModelDescription {
+    pub model_name: String,
+    pub model_identifier: String,
+    pub description: String,
+    pub guid: String,
+    pub variables: Vec<Variable>,
+    pub types: Vec<SimpleType>,
+    pub log_categories: Vec<(String, String)>,
+    pub capabilities: Vec<(String, String)>,
+    pub default_experiment: Vec<(String, String)>,
+}
+
+/// GUID of a model description source: the first 128 bits of its SHA-256, in registry form.
+pub fn guid(source: &str) -> String {
+    let d = Sha256::digest(source.as_bytes());
+    let h: String = d.iter().take(16).map(|b| format!("{b:02x}")).collect();
+    format!(
+        "{{{}-{}-{}-{}-{}}}",
+        h.get(0..8).unwrap_or_default(),
+        h.get(8..12).unwrap_or_default(),
+        h.get(12..16).unwrap_or_default(),
+        h.get(16..20).unwrap_or_default(),
+        h.get(20..32).unwrap_or_default()
+    )
+}
+
+/// The modelDescription.xml that goes into the FMU: the source with its GUID filled in.
+pub fn rendered(source: &str) -> Result<String, String> {
+    if source.matches(GUID_PLACEHOLDER).count() != 1 {
+        return Err(format!(
+            "the model description must contain {GUID_PLACEHOLDER} exactly once"
+        ));
+    }
+    Ok(source.replace(GUID_PLACEHOLDER, &guid(source)))
+}
+
+fn attr(n: roxmltree::Node, name: &str) -> Option<String> {
+    n.attribute(name).map(str::to_owned)
+}
+
+fn num(n: roxmltree::Node, name: &str) -> Result<Option<f64>, String> {
+    n.attribute(name)
+        .map(|s| {
+            s.parse::<f64>()
+                .map_err(|e| format!("attribute {name}={s:?}: {e}"))
+        })
+        .transpose()
+}
+
+pub fn parse(source: &str) -> Result<ModelDescription, String> {
+    let text = rendered(source)?;
+    let doc = roxmltree::Document::parse(&text).map_err(|e| e.to_string())?;
+    let root = doc.root_element();
+    let child = |name: &str| root.children().find(|c| c.has_tag_name(name));
+    let cs = child("CoSimulation").ok_or("no <CoSimulation> element")?;
+    let mut types = Vec::new();
+    for st in child("TypeDefinitions")
+        .iter()
+        .flat_map(|t| t.children())
+        .filter(|c| c.has_tag_name("SimpleType"))
+    {
+        let mut items = Vec::new();
+        let mut unit = None;
+        for el in st.children().filter(|c| c.is_element()) {
+            unit = unit.or_else(|| attr(el, "unit"));
+            for it in el.children().filter(|c| c.has_tag_name("Item")) {
+                items.push(EnumItem {
+                    name: attr(it, "name").unwrap_or_default(),
+                    value: it
+                        .attribute("value")
+                        .and_then(|v| v.parse().ok())
+                        .ok_or("Item without an integer value")?,
+                    description: attr(it, "description").unwrap_or_default(),
+                });
+            }
+        }
+        types.push(SimpleType {
+            name: attr(st, "name").unwrap_or_default(),
+            unit,
+            items,
+        });
+    }
+    let mut variables = Vec::new();
+    for (i, sv) in child("ModelVariables")
+        .ok_or("no <ModelVariables>")?
+        .children()
+        .filter(|c| c.has_tag_name("ScalarVariable"))
+        .enumerate()
+    {
+        let el = sv
+            .children()
+            .find(|c| c.is_element())
+            .ok_or("ScalarVariable without a type element")?;
+        let kind = match el.tag_name().name() {
+            "Real" => Kind::Real,
+            "Integer" => Kind::Integer,
+            "Boolean" => Kind::Boolean,
+            "Enumeration" => Kind::Enumeration,
+            other => return Err(format!("unsupported variable type {other}")),
+        };
+        let declared_type = attr(el, "declaredType");
+        let ty = declared_type
+            .as_ref()
+            .and_then(|d| types.iter().find(|t| &t.name == d));
+        let (mut min, mut max) = (num(el, "min")?, num(el, "max")?);
+        if let Some(t) = ty.filter(|t| !t.items.is_empty()) {
+            min = min.or(t.items.iter().map(|i| i.value).min().map(|v| v as f64));
+            max = max.or(t.items.iter().map(|i| i.value).max().map(|v| v as f64));
+        }
+        let name = attr(sv, "name").ok_or("ScalarVariable without a name")?;
+        variables.push(Variable {
+            index: i + 1,
+            vr: sv
+                .attribute("valueReference")
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| format!("{name}: no valid valueReference"))?,
+            description: attr(sv, "description").unwrap_or_default(),
+            causality: attr(sv, "causality").unwrap_or_else(|| "local".into()),
+            variability: attr(sv, "variability").unwrap_or_else(|| "continuous".into()),
+            initial: attr(sv, "initial"),
+            kind,
+            unit: attr(el, "unit").or_else(|| ty.and_then(|t| t.unit.clone())),
+            declared_type,
+            start: attr(el, "start"),
+            min,
+            max,
+            name,
+        });
+    }
+    for (i, v) in variables.iter().enumerate() {
+        if v.vr as usize != i {
+            return Err(format!(
+                "{}: value references must be 0..n in document order (expected {i}, got {})",
+                v.name, v.vr
+            ));
+        }
+    }
+    let pairs = |n: Option<roxmltree::Node>| {
+        n.map(|n| {
+            n.attributes()
+                .map(|a| (a.name().to_owned(), a.value().to_owned()))
+                .collect()
+        })
+        .unwrap_or_default()
+    };
+    Ok(ModelDescription {
+        model_name: attr(root, "modelName").unwrap_or_default(),
+        model_identifier: attr(cs, "modelIdentifier").ok_or("no modelIdentifier")?,
+        description: attr(root, "description").unwrap_or_default(),
+        guid: attr(root, "guid").unwrap_or_default(),
+        variables,
+        log_categories: child("LogCategories")
+            .iter()
+            .flat_map(|l| l.children())
+            .filter(|c| c.has_tag_name("Category"))
+            .map(|c| {
+                (
+                    attr(c, "name").unwrap_or_default(),
+                    attr(c, "description").unwrap_or_default(),
+                )
+            })
+            .collect(),
+        capabilities: pairs(Some(cs)),
+        default_experiment: pairs(child("DefaultExperiment")),
+        types,
+    })
+}
+
+fn rust_f64(v: f64) -> String {
+    if v == f64::INFINITY {
+        "f64::INFINITY".into()
+    } else if v == f64::NEG_INFINITY {
+        "f64::NEG_INFINITY".into()
+    } else {
+        format!("{v:?}_f64")
+    }
+}
+
+/// The start value as an f64 (Integer/Enumeration/Boolean values are exact in f64).
+pub fn start_f64(v: &Variable) -> Result<Option<f64>, String> {
+    v.start
+        .as_ref()
+        .map(|s| match s.as_str() {
+            "true" => Ok(1.0),
+            "false" => Ok(0.0),
+            s => s
+                .parse::<f64>()
+                .map_err(|e| format!("{}: start {s:?}: {e}", v.name)),
+        })
+        .transpose()
+}
+
+/// Rust source of the variable table that `fmi2-export` consumes (written by the FMU crates'
+/// build scripts into OUT_DIR).
+pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "// Generated from modelDescription/{}.xml by fmi2-md. Do not edit.",
+        md.model_identifier
+    );
+    let _ = writeln!(
+        s,
+        "pub const MODEL_IDENTIFIER: &str = {:?};",
+        md.model_identifier
+    );
+    let _ = writeln!(s, "pub const GUID: &str = {:?};", md.guid);
+    let cats: Vec<String> = md
+        .log_categories
+        .iter()
+        .map(|(n, _)| format!("{n:?}"))
+        .collect();
+    let _ = writeln!(
+        s,
+        "pub const LOG_CATEGORIES: &[&str] = &[{}];",
+        cats.join(", ")
+    );
+    let _ = writeln!(s, "pub const VARIABLES: &[fmi2_export::VarInfo] = &[");
+    for v in &md.variables {
+        let ty = match v.kind {
+            Kind::Real => "Real",
+            Kind::Integer | Kind::Enumeration => "Integer",
+            Kind::Boolean => "Boolean",
+        };
+        let caus = match v.causality.as_str() {
+            "parameter" => "Parameter",
+            "calculatedParameter" => "CalculatedParameter",
+            "input" => "Input",
+            "output" => "Output",
+            "local" => "Local",
+            "independent" => "Independent",
+            other => return Err(format!("{}: causality {other}", v.name)),
+        };
+        let var = match v.variability.as_str() {
+            "constant" => "Constant",
+            "fixed" => "Fixed",
+            "tunable" => "Tunable",
+            "discrete" => "Discrete",
+            "continuous" => "Continuous",
+            other => return Err(format!("{}: variability {other}", v.name)),
+        };
+        let start = start_f64(v)?;
+        let _ = writeln!(
+            s,
+            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {} }},",
+            v.name,
+            v.vr,
+            start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
+            rust_f64(v.min.unwrap_or(f64::NEG_INFINITY)),
+            rust_f64(v.max.unwrap_or(f64::INFINITY)),
+        );
+    }
+    let _ = writeln!(s, "];");
+    let _ = writeln!(
+        s,
+        "/// Value references by variable name.\n#[allow(dead_code)]\npub mod vr {{"
+    );
+    for v in &md.variables {
+        let _ = writeln!(
+            s,
+            "    pub const {}: u32 = {};",
+            v.name.to_uppercase(),
+            v.vr
+        );
+    }
+    let _ = writeln!(s, "}}");
+    Ok(s)
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// `documentation/index.html`: the model's equations (an HTML fragment kept beside the XML),
+/// the variable table with units and start values, capabilities and the default experiment.
+pub fn documentation_html(md: &ModelDescription, equations_html: &str) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>GUID <code>{guid}</code>. FMI 2.0 Co-Simulation, binaries for linux64.</p>\n",
+        id = esc(&md.model_identifier),
+        desc = esc(&md.description),
+        guid = esc(&md.guid)
+    );
+    h.push_str("<h2>Equations</h2>\n");
+    h.push_str(equations_html);
+    h.push_str("\n<h2>Variables</h2>\n<table><tr><th>#</th><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>unit</th><th>start</th><th>min</th><th>max</th><th>description</th></tr>\n");
+    for v in &md.variables {
+        let ty = match (&v.kind, &v.declared_type) {
+            (Kind::Enumeration, Some(t)) => {
+                let items = md.types.iter().find(|x| &x.name == t).map(|x| {
+                    x.items
+                        .iter()
+                        .map(|i| format!("{}={}", i.value, esc(&i.name)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                });
+                format!("Enumeration {} ({})", esc(t), items.unwrap_or_default())
+            }
+            (k, _) => format!("{k:?}"),
+        };
+        let f = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            v.index,
+            esc(&v.name),
+            v.vr,
+            esc(&v.causality),
+            esc(&v.variability),
+            ty,
+            esc(v.unit.as_deref().unwrap_or("")),
+            esc(v.start.as_deref().unwrap_or("")),
+            if v.kind == Kind::Enumeration {
+                String::new()
+            } else {
+                f(v.min)
+            },
+            if v.kind == Kind::Enumeration {
+                String::new()
+            } else {
+                f(v.max)
+            },
+            esc(&v.description)
+        );
+    }
+    h.push_str("</table>\n<h2>Capabilities</h2>\n<ul>\n");
+    for (k, v) in &md.capabilities {
+        let _ = writeln!(h, "<li><code>{}</code> = {}</li>", esc(k), esc(v));
+    }
+    h.push_str("</ul>\n<h2>Default experiment</h2>\n<ul>\n");
+    for (k, v) in &md.default_experiment {
+        let _ = writeln!(h, "<li><code>{}</code> = {}</li>", esc(k), esc(v));
+    }
+    h.push_str("</ul>\n<h2>Log categories</h2>\n<ul>\n");
+    for (k, v) in &md.log_categories {
+        let _ = writeln!(h, "<li><code>{}</code>: {}</li>", esc(k), esc(v));
+    }
+    h.push_str("</ul>\n</body></html>\n");
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../modelDescription");
+
+    fn load(id: &str) -> (String, ModelDescription) {
+        let src = std::fs::read_to_string(format!("{DIR}/{id}.xml")).unwrap();
+        let md = parse(&src).unwrap();
+        (src, md)
+    }
+
+    #[test]
+    fn guid_is_a_hash_of_the_source() {
+        let (src, md) = load("Heli2DofPlant");
+        assert_eq!(md.guid, guid(&src));
+        assert_ne!(guid(&src), guid(&src.replace("1.075", "1.0750")));
+        assert_eq!(md.guid.len(), 38);
+    }
+
+    #[test]
+    fn both_descriptions_parse_with_dense_value_references() {
+        for id in ["Heli2DofPlant", "Heli2DofController"] {
+            let (_, md) = load(id);
+            assert_eq!(md.model_identifier, id);
+            assert!(
+                md.variables.iter().all(|v| !v.description.is_empty()),
+                "{id}: every variable has a description"
+            );
+            assert!(
+                md.variables
+                    .iter()
+                    .filter(|v| v.kind == Kind::Real)
+                    .all(|v| v.unit.is_some()
+                        || v.name.starts_with("W_hat")
+                        || v.name.starts_with("Gamma")),
+                "{id}: every physical Real has a unit"
+            );
+            rust_table(&md).unwrap();
+        }
+    }
+
+    #[test]
+    fn enumeration_range_comes_from_its_type() {
+        let (_, md) = load("Heli2DofController");
+        let r = md.variables.iter().find(|v| v.name == "reference").unwrap();
+        assert_eq!((r.min, r.max), (Some(1.0), Some(4.0)));
+    }
+
+    #[test]
+    fn placeholder_required_once() {
+        assert!(rendered("<a/>").is_err());
+        assert!(rendered("@GUID@ @GUID@").is_err());
+    }
+}

@@ -1,0 +1,186 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription
+  fmiVersion="2.0"
+  modelName="Heli2DofController"
+  guid="@GUID@"
+  description="Tracking controller for the 2-DOF helicopter: SRASMC, eq. (11), or conventional SMC, eq. (4), of Dao Van Ba and Nguyen Viet Phuong, JMST 107 (2025) 24-31. Output is a direct function of the inputs; the adaptation integrates over each step under zero-order hold."
+  author="Heli2DOF FMUs team"
+  version="0.1.0"
+  license="MIT"
+  generationTool="heli2dof-fmus 0.1.0 (Rust)"
+  generationDateAndTime="2026-12-13T00:00:00Z"
+  variableNamingConvention="flat"
+  numberOfEventIndicators="0">
+
+  <CoSimulation
+    modelIdentifier="Heli2DofController"
+    needsExecutionTool="false"
+    canHandleVariableCommunicationStepSize="true"
+    canInterpolateInputs="false"
+    maxOutputDerivativeOrder="0"
+    canRunAsynchronuously="false"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="true"
+    canGetAndSetFMUstate="true"
+    canSerializeFMUstate="true"
+    providesDirectionalDerivative="false"/>
+
+  <UnitDefinitions>
+    <Unit name="rad"><BaseUnit rad="1"/></Unit>
+    <Unit name="rad/s"><BaseUnit s="-1" rad="1"/></Unit>
+    <Unit name="rad/s2"><BaseUnit s="-2" rad="1"/></Unit>
+    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
+    <Unit name="kg"><BaseUnit kg="1"/></Unit>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
+    <Unit name="kg.m2"><BaseUnit kg="1" m="2"/></Unit>
+    <Unit name="N.m.s/rad"><BaseUnit kg="1" m="2" s="-1" rad="-1"/></Unit>
+    <Unit name="N.m/V"><BaseUnit s="1" A="1"/></Unit>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+    <Unit name="1/s"><BaseUnit s="-1"/></Unit>
+    <Unit name="rad/(s2.V)"><BaseUnit kg="-1" m="-2" s="1" A="1" rad="1"/></Unit>
+  </UnitDefinitions>
+
+  <TypeDefinitions>
+    <SimpleType name="Angle"><Real quantity="Angle" unit="rad"/></SimpleType>
+    <SimpleType name="AngularVelocity"><Real quantity="AngularVelocity" unit="rad/s"/></SimpleType>
+    <SimpleType name="AngularAcceleration"><Real quantity="AngularAcceleration" unit="rad/s2"/></SimpleType>
+    <SimpleType name="Voltage"><Real quantity="ElectricPotential" unit="V"/></SimpleType>
+    <SimpleType name="Mass"><Real quantity="Mass" unit="kg"/></SimpleType>
+    <SimpleType name="Length"><Real quantity="Length" unit="m"/></SimpleType>
+    <SimpleType name="Acceleration"><Real quantity="Acceleration" unit="m/s2"/></SimpleType>
+    <SimpleType name="Inertia"><Real quantity="MomentOfInertia" unit="kg.m2"/></SimpleType>
+    <SimpleType name="RotationalDamping"><Real quantity="RotationalDampingConstant" unit="N.m.s/rad"/></SimpleType>
+    <SimpleType name="TorqueConstant"><Real quantity="TorquePerVoltage" unit="N.m/V"/></SimpleType>
+    <SimpleType name="Time"><Real quantity="Time" unit="s"/></SimpleType>
+    <SimpleType name="SlidingVariable"><Real quantity="AngularVelocity" unit="rad/s"/></SimpleType>
+    <SimpleType name="Law">
+      <Enumeration>
+        <Item name="srasmc" value="1" description="Smooth robust adaptive SMC, eq. (11)"/>
+        <Item name="smc" value="2" description="Conventional SMC with the nominal model, eq. (4)"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="GLaw">
+      <Enumeration>
+        <Item name="as_printed" value="1" description="dg_hat/dt = Gamma2 u s^T, as printed"/>
+        <Item name="transposed" value="2" description="dg_hat/dt = Gamma2 s u^T, as the Lyapunov step (8)-(9) requires"/>
+      </Enumeration>
+    </SimpleType>
+    <SimpleType name="ReferenceKind">
+      <Enumeration>
+        <Item name="minimum_jerk" value="1" description="Minimum-jerk move 0 to target over ref_duration from ref_start"/>
+        <Item name="step" value="2" description="Step 0 to target at ref_start"/>
+        <Item name="sine" value="3" description="sine_amp sin(sine_omega (t - ref_start))"/>
+        <Item name="external" value="4" description="theta_ref, psi_ref and their derivatives from the inputs"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
+
+  <LogCategories>
+    <Category name="logEvents" description="Initialization, parameter changes, numerical events"/>
+    <Category name="logStatusWarning" description="Messages with status fmi2Warning"/>
+    <Category name="logStatusError" description="Messages with status fmi2Error (always reported)"/>
+    <Category name="logStatusFatal" description="Messages with status fmi2Fatal (always reported)"/>
+    <Category name="logFmiCalls" description="A trace of every FMI function call"/>
+  </LogCategories>
+
+  <DefaultExperiment startTime="0" stopTime="10" stepSize="0.001" tolerance="1e-10"/>
+
+  <ModelVariables>
+    <!-- 1 --><ScalarVariable name="theta" valueReference="0" causality="input" variability="continuous" description="Measured pitch angle"><Real declaredType="Angle" start="0"/></ScalarVariable>
+    <!-- 2 --><ScalarVariable name="psi" valueReference="1" causality="input" variability="continuous" description="Measured yaw angle"><Real declaredType="Angle" start="0"/></ScalarVariable>
+    <!-- 3 --><ScalarVariable name="dtheta" valueReference="2" causality="input" variability="continuous" description="Measured pitch rate"><Real declaredType="AngularVelocity" start="0"/></ScalarVariable>
+    <!-- 4 --><ScalarVariable name="dpsi" valueReference="3" causality="input" variability="continuous" description="Measured yaw rate"><Real declaredType="AngularVelocity" start="0"/></ScalarVariable>
+    <!-- 5 --><ScalarVariable name="theta_ref" valueReference="4" causality="input" variability="continuous" description="External pitch reference (used when reference = external)"><Real declaredType="Angle" start="0"/></ScalarVariable>
+    <!-- 6 --><ScalarVariable name="psi_ref" valueReference="5" causality="input" variability="continuous" description="External yaw reference (used when reference = external)"><Real declaredType="Angle" start="0"/></ScalarVariable>
+    <!-- 7 --><ScalarVariable name="dtheta_ref" valueReference="6" causality="input" variability="continuous" description="External pitch reference rate"><Real declaredType="AngularVelocity" start="0"/></ScalarVariable>
+    <!-- 8 --><ScalarVariable name="dpsi_ref" valueReference="7" causality="input" variability="continuous" description="External yaw reference rate"><Real declaredType="AngularVelocity" start="0"/></ScalarVariable>
+    <!-- 9 --><ScalarVariable name="ddtheta_ref" valueReference="8" causality="input" variability="continuous" description="External pitch reference acceleration"><Real declaredType="AngularAcceleration" start="0"/></ScalarVariable>
+    <!-- 10 --><ScalarVariable name="ddpsi_ref" valueReference="9" causality="input" variability="continuous" description="External yaw reference acceleration"><Real declaredType="AngularAcceleration" start="0"/></ScalarVariable>
+    <!-- 11 --><ScalarVariable name="Vp" valueReference="10" causality="output" variability="continuous" initial="calculated" description="Pitch motor voltage, clamped to +-V_max"><Real declaredType="Voltage"/></ScalarVariable>
+    <!-- 12 --><ScalarVariable name="Vy" valueReference="11" causality="output" variability="continuous" initial="calculated" description="Yaw motor voltage, clamped to +-V_max"><Real declaredType="Voltage"/></ScalarVariable>
+    <!-- 13 --><ScalarVariable name="s_theta" valueReference="12" causality="output" variability="continuous" initial="calculated" description="Pitch sliding variable s = c e + de"><Real declaredType="SlidingVariable"/></ScalarVariable>
+    <!-- 14 --><ScalarVariable name="s_psi" valueReference="13" causality="output" variability="continuous" initial="calculated" description="Yaw sliding variable s = c e + de"><Real declaredType="SlidingVariable"/></ScalarVariable>
+    <!-- 15 --><ScalarVariable name="e_theta" valueReference="14" causality="output" variability="continuous" initial="calculated" description="Pitch tracking error theta - theta_d"><Real declaredType="Angle"/></ScalarVariable>
+    <!-- 16 --><ScalarVariable name="e_psi" valueReference="15" causality="output" variability="continuous" initial="calculated" description="Yaw tracking error psi - psi_d"><Real declaredType="Angle"/></ScalarVariable>
+    <!-- 17 --><ScalarVariable name="theta_d" valueReference="16" causality="output" variability="continuous" initial="calculated" description="Pitch reference in use"><Real declaredType="Angle"/></ScalarVariable>
+    <!-- 18 --><ScalarVariable name="psi_d" valueReference="17" causality="output" variability="continuous" initial="calculated" description="Yaw reference in use"><Real declaredType="Angle"/></ScalarVariable>
+    <!-- 19 --><ScalarVariable name="c_theta" valueReference="18" causality="parameter" variability="tunable" initial="exact" description="Sliding-surface slope, pitch (c = diag(c_theta, c_psi) > 0)"><Real quantity="Frequency" unit="1/s" start="10" min="0"/></ScalarVariable>
+    <!-- 20 --><ScalarVariable name="c_psi" valueReference="19" causality="parameter" variability="tunable" initial="exact" description="Sliding-surface slope, yaw"><Real quantity="Frequency" unit="1/s" start="10" min="0"/></ScalarVariable>
+    <!-- 21 --><ScalarVariable name="K_theta" valueReference="20" causality="parameter" variability="tunable" initial="exact" description="Reaching gain, pitch (K = diag(K_theta, K_psi) > 0)"><Real quantity="Frequency" unit="1/s" start="20" min="0"/></ScalarVariable>
+    <!-- 22 --><ScalarVariable name="K_psi" valueReference="21" causality="parameter" variability="tunable" initial="exact" description="Reaching gain, yaw"><Real quantity="Frequency" unit="1/s" start="20" min="0"/></ScalarVariable>
+    <!-- 23 --><ScalarVariable name="Gamma1_1" valueReference="22" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma1[1,1] for W_hat (Gamma1 = 1e3 I5; the paper prints a 2x2)"><Real start="1000" min="0"/></ScalarVariable>
+    <!-- 24 --><ScalarVariable name="Gamma1_2" valueReference="23" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma1[2,2] for W_hat (Gamma1 = 1e3 I5; the paper prints a 2x2)"><Real start="1000" min="0"/></ScalarVariable>
+    <!-- 25 --><ScalarVariable name="Gamma1_3" valueReference="24" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma1[3,3] for W_hat (Gamma1 = 1e3 I5; the paper prints a 2x2)"><Real start="1000" min="0"/></ScalarVariable>
+    <!-- 26 --><ScalarVariable name="Gamma1_4" valueReference="25" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma1[4,4] for W_hat (Gamma1 = 1e3 I5; the paper prints a 2x2)"><Real start="1000" min="0"/></ScalarVariable>
+    <!-- 27 --><ScalarVariable name="Gamma1_5" valueReference="26" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma1[5,5] for W_hat (Gamma1 = 1e3 I5; the paper prints a 2x2)"><Real start="1000" min="0"/></ScalarVariable>
+    <!-- 28 --><ScalarVariable name="Gamma2_1" valueReference="27" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma2[1,1] for g_hat"><Real start="2.5" min="0"/></ScalarVariable>
+    <!-- 29 --><ScalarVariable name="Gamma2_2" valueReference="28" causality="parameter" variability="tunable" initial="exact" description="Adaptation gain Gamma2[2,2] for g_hat"><Real start="2.5" min="0"/></ScalarVariable>
+    <!-- 30 --><ScalarVariable name="eta" valueReference="29" causality="parameter" variability="tunable" initial="exact" description="Switching gain (eta > D)"><Real declaredType="AngularAcceleration" start="1" min="0"/></ScalarVariable>
+    <!-- 31 --><ScalarVariable name="epsilon" valueReference="30" causality="parameter" variability="tunable" initial="exact" description="Boundary-layer width of tanh(s/epsilon) (SRASMC)"><Real declaredType="SlidingVariable" start="0.01" min="0"/></ScalarVariable>
+    <!-- 32 --><ScalarVariable name="sigma" valueReference="31" causality="parameter" variability="tunable" initial="exact" description="Dead zone: adaptation stops while ||s|| &lt; sigma (the paper asks sigma &gt;= 0.0167)"><Real declaredType="SlidingVariable" start="0.02" min="0"/></ScalarVariable>
+    <!-- 33 --><ScalarVariable name="V_max" valueReference="32" causality="parameter" variability="tunable" initial="exact" description="Output limit applied to Vp and Vy"><Real declaredType="Voltage" start="24" min="0"/></ScalarVariable>
+    <!-- 34 --><ScalarVariable name="m_nom" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="Nominal mass assumed by the controller (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="Mass" start="1.075" min="0"/></ScalarVariable>
+    <!-- 35 --><ScalarVariable name="g_nom" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="Nominal gravitational acceleration (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="Acceleration" start="9.8"/></ScalarVariable>
+    <!-- 36 --><ScalarVariable name="l_nom" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="Nominal centre-of-gravity distance (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="Length" start="0.0071" min="0"/></ScalarVariable>
+    <!-- 37 --><ScalarVariable name="Jp_nom" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="Nominal pitch inertia (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="Inertia" start="0.0215" min="0"/></ScalarVariable>
+    <!-- 38 --><ScalarVariable name="Dp_nom" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="Nominal pitch damping (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="RotationalDamping" start="0.0071" min="0"/></ScalarVariable>
+    <!-- 39 --><ScalarVariable name="Jy_nom" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="Nominal yaw inertia (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="Inertia" start="0.0237" min="0"/></ScalarVariable>
+    <!-- 40 --><ScalarVariable name="Dy_nom" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="Nominal yaw damping (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="RotationalDamping" start="0.022" min="0"/></ScalarVariable>
+    <!-- 41 --><ScalarVariable name="Kpp_nom" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="Nominal Kpp (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="TorqueConstant" start="0.022"/></ScalarVariable>
+    <!-- 42 --><ScalarVariable name="Kpy_nom" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="Nominal Kpy (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="TorqueConstant" start="0.0221"/></ScalarVariable>
+    <!-- 43 --><ScalarVariable name="Kyp_nom" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="Nominal Kyp (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="TorqueConstant" start="-0.0227"/></ScalarVariable>
+    <!-- 44 --><ScalarVariable name="Kyy_nom" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="Nominal Kyy (gives SMC's f0, g0 and SRASMC's initial estimates)"><Real declaredType="TorqueConstant" start="0.0022"/></ScalarVariable>
+    <!-- 45 --><ScalarVariable name="theta_target" valueReference="44" causality="parameter" variability="tunable" initial="exact" description="Pitch target of the built-in reference"><Real declaredType="Angle" start="0.3"/></ScalarVariable>
+    <!-- 46 --><ScalarVariable name="psi_target" valueReference="45" causality="parameter" variability="tunable" initial="exact" description="Yaw target of the built-in reference"><Real declaredType="Angle" start="0.5"/></ScalarVariable>
+    <!-- 47 --><ScalarVariable name="ref_start" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="Start time of the built-in reference move"><Real declaredType="Time" start="0"/></ScalarVariable>
+    <!-- 48 --><ScalarVariable name="ref_duration" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="Duration of the minimum-jerk move"><Real declaredType="Time" start="1" min="0"/></ScalarVariable>
+    <!-- 49 --><ScalarVariable name="sine_amp_theta" valueReference="48" causality="parameter" variability="tunable" initial="exact" description="Pitch amplitude of the sine reference"><Real declaredType="Angle" start="0.2"/></ScalarVariable>
+    <!-- 50 --><ScalarVariable name="sine_amp_psi" valueReference="49" causality="parameter" variability="tunable" initial="exact" description="Yaw amplitude of the sine reference"><Real declaredType="Angle" start="0.2"/></ScalarVariable>
+    <!-- 51 --><ScalarVariable name="sine_omega" valueReference="50" causality="parameter" variability="tunable" initial="exact" description="Angular frequency of the sine reference"><Real quantity="AngularVelocity" unit="rad/s" start="1"/></ScalarVariable>
+    <!-- 52 --><ScalarVariable name="W_hat_1_1" valueReference="51" causality="local" variability="discrete" initial="calculated" description="Estimate of W[1,1] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 53 --><ScalarVariable name="W_hat_1_2" valueReference="52" causality="local" variability="discrete" initial="calculated" description="Estimate of W[1,2] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 54 --><ScalarVariable name="W_hat_2_1" valueReference="53" causality="local" variability="discrete" initial="calculated" description="Estimate of W[2,1] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 55 --><ScalarVariable name="W_hat_2_2" valueReference="54" causality="local" variability="discrete" initial="calculated" description="Estimate of W[2,2] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 56 --><ScalarVariable name="W_hat_3_1" valueReference="55" causality="local" variability="discrete" initial="calculated" description="Estimate of W[3,1] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 57 --><ScalarVariable name="W_hat_3_2" valueReference="56" causality="local" variability="discrete" initial="calculated" description="Estimate of W[3,2] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 58 --><ScalarVariable name="W_hat_4_1" valueReference="57" causality="local" variability="discrete" initial="calculated" description="Estimate of W[4,1] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 59 --><ScalarVariable name="W_hat_4_2" valueReference="58" causality="local" variability="discrete" initial="calculated" description="Estimate of W[4,2] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 60 --><ScalarVariable name="W_hat_5_1" valueReference="59" causality="local" variability="discrete" initial="calculated" description="Estimate of W[5,1] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 61 --><ScalarVariable name="W_hat_5_2" valueReference="60" causality="local" variability="discrete" initial="calculated" description="Estimate of W[5,2] (eq. 11)"><Real /></ScalarVariable>
+    <!-- 62 --><ScalarVariable name="g_hat_1_1" valueReference="61" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[1,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
+    <!-- 63 --><ScalarVariable name="g_hat_1_2" valueReference="62" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[1,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
+    <!-- 64 --><ScalarVariable name="g_hat_2_1" valueReference="63" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[2,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
+    <!-- 65 --><ScalarVariable name="g_hat_2_2" valueReference="64" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[2,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
+    <!-- 66 --><ScalarVariable name="law" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="Control law"><Enumeration declaredType="Law" start="1"/></ScalarVariable>
+    <!-- 67 --><ScalarVariable name="g_law" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="Form of the g_hat adaptation law"><Enumeration declaredType="GLaw" start="1"/></ScalarVariable>
+    <!-- 68 --><ScalarVariable name="reference" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="Reference source"><Enumeration declaredType="ReferenceKind" start="1"/></ScalarVariable>
+    <!-- 69 --><ScalarVariable name="freeze_when_saturated" valueReference="68" causality="parameter" variability="tunable" initial="exact" description="Stop adaptation while the output is clamped (conditional integration; false = the paper's law)"><Boolean start="false"/></ScalarVariable>
+    <!-- 70 --><ScalarVariable name="adapting" valueReference="69" causality="local" variability="discrete" initial="calculated" description="Whether the last step adapted W_hat and g_hat (false in the dead zone, when frozen or refused, and for SMC)"><Boolean/></ScalarVariable>
+    <!-- 71 --><ScalarVariable name="saturated" valueReference="70" causality="local" variability="discrete" initial="calculated" description="Whether the current output is clamped to V_max"><Boolean/></ScalarVariable>
+    <!-- 72 --><ScalarVariable name="refused_updates" valueReference="71" causality="local" variability="discrete" initial="calculated" description="Number of adaptation updates refused because g_hat would become (near-)singular or non-finite"><Integer/></ScalarVariable>
+  </ModelVariables>
+
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="11" dependencies="1 2 3 4 5 6 7 8 9 10" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="12" dependencies="1 2 3 4 5 6 7 8 9 10" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="13" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="14" dependencies="2 4 6 8" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="15" dependencies="1 5" dependenciesKind="dependent dependent"/>
+      <Unknown index="16" dependencies="2 6" dependenciesKind="dependent dependent"/>
+      <Unknown index="17" dependencies="5" dependenciesKind="dependent"/>
+      <Unknown index="18" dependencies="6" dependenciesKind="dependent"/>
+    </Outputs>
+    <InitialUnknowns>
+      <Unknown index="11"/>
+      <Unknown index="12"/>
+      <Unknown index="13"/>
+      <Unknown index="14"/>
+      <Unknown index="15"/>
+      <Unknown index="16"/>
+      <Unknown index="17"/>
+      <Unknown index="18"/>
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>

@@ -1,0 +1,176 @@
+//! `Heli2DofPlant`: eq. (1) integrated inside fmi2DoStep with the inputs held over the step.
+#![deny(unsafe_code)]
+
+use fmi2_export::{FmuModel, Log, Values};
+use heli::Vec2;
+use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
+use heli::plant::{PlantParams, saturate};
+use serde::{Deserialize, Serialize};
+
+pub mod md {
+    include!(concat!(env!("OUT_DIR"), "/model_description.rs"));
+}
+use md::vr;
+
+/// Fixed parameters, read once at initialization (they cannot change afterwards).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Plant {
+    params: PlantParams,
+    method: Method,
+    h_max: f64,
+}
+
+fn params(v: &Values) -> PlantParams {
+    PlantParams {
+        m: v.r(vr::M),
+        g: v.r(vr::G),
+        l: v.r(vr::L),
+        jp: v.r(vr::JP),
+        dp: v.r(vr::DP),
+        jy: v.r(vr::JY),
+        dy: v.r(vr::DY),
+        kpp: v.r(vr::KPP),
+        kpy: v.r(vr::KPY),
+        kyp: v.r(vr::KYP),
+        kyy: v.r(vr::KYY),
+    }
+}
+
+fn state(v: &Values) -> PlantState {
+    PlantState {
+        x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
+        dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
+    }
+}
+
+fn initial_state(v: &Values) -> PlantState {
+    PlantState {
+        x: Vec2::new(v.r(vr::THETA0), v.r(vr::PSI0)),
+        dx: Vec2::new(v.r(vr::DTHETA0), v.r(vr::DPSI0)),
+    }
+}
+
+fn write_state(v: &mut Values, s: &PlantState) {
+    v.set_r(vr::THETA, s.x.x);
+    v.set_r(vr::PSI, s.x.y);
+    v.set_r(vr::DTHETA, s.dx.x);
+    v.set_r(vr::DPSI, s.dx.y);
+}
+
+fn applied_voltages(v: &Values) -> Vec2 {
+    saturate(&Vec2::new(v.r(vr::VP), v.r(vr::VY)), v.r(vr::V_MAX)).0
+}
+
+impl FmuModel for Plant {
+    const MODEL_IDENTIFIER: &'static str = md::MODEL_IDENTIFIER;
+    const GUID: &'static str = md::GUID;
+    const VARIABLES: &'static [fmi2_export::VarInfo] = md::VARIABLES;
+    const LOG_CATEGORIES: &'static [&'static str] = md::LOG_CATEGORIES;
+
+    fn new() -> Self {
+        Self {
+            params: PlantParams::NOMINAL,
+            method: Method::Rk4,
+            h_max: 1e-3,
+        }
+    }
+
+    fn check_real(r: u32, x: f64) -> Result<(), String> {
+        match r {
+            vr::M | vr::JP | vr::JY if x <= 0.0 => Err("masses and inertias must be > 0".into()),
+            vr::H_MAX if x <= 0.0 => Err("the integrator step bound must be > 0".into()),
+            _ => Ok(()),
+        }
+    }
+
+    fn initialize(&mut self, v: &mut Values, _t0: f64, log: &mut Log) -> Result<(), String> {
+        let p = params(v);
+        p.validate()?;
+        let method =
+            Method::from_index(v.i(vr::INTEGRATOR)).ok_or("integrator must be 1, 2 or 3")?;
+        let s0 = initial_state(v);
+        if ![s0.x, s0.dx]
+            .iter()
+            .all(|w| w.iter().all(|x| x.is_finite()))
+        {
+            return Err("initial state is not finite".into());
+        }
+        *self = Self {
+            params: p,
+            method,
+            h_max: v.r(vr::H_MAX),
+        };
+        write_state(v, &s0);
+        log.event(format!(
+            "initialized: {method:?}, h_max = {} s, parameters {p:?}",
+            self.h_max
+        ));
+        Ok(())
+    }
+
+    fn calculate(
+        &mut self,
+        v: &mut Values,
+        _t: f64,
+        initializing: bool,
+        _log: &mut Log,
+    ) -> Result<(), String> {
+        if initializing {
+            write_state(v, &initial_state(v));
+        }
+        let u = applied_voltages(v);
+        v.set_r(vr::VP_APPLIED, u.x);
+        v.set_r(vr::VY_APPLIED, u.y);
+        Ok(())
+    }
+
+    fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _log: &mut Log) -> Result<(), String> {
+        let dist = SineDisturbance {
+            amp: Vec2::new(v.r(vr::D_AMP_THETA), v.r(vr::D_AMP_PSI)),
+            omega: v.r(vr::D_OMEGA),
+        };
+        let inputs = StepInputs {
+            params: &self.params,
+            u: applied_voltages(v),
+            d_ext: Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)),
+            d_int: &dist,
+        };
+        let next = advance(self.method, &inputs, t, &state(v), h, self.h_max);
+        if !next.x.iter().chain(next.dx.iter()).all(|x| x.is_finite()) {
+            return Err(format!(
+                "the plant state became non-finite (inputs {inputs:?}); state kept at t = {t}"
+            ));
+        }
+        write_state(v, &next);
+        Ok(())
+    }
+}
+
+fmi2_export::export_fmu!(Plant);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layer_categories_are_declared() {
+        for c in [
+            "logEvents",
+            "logStatusWarning",
+            "logStatusError",
+            "logStatusFatal",
+            "logFmiCalls",
+        ] {
+            assert!(md::LOG_CATEGORIES.contains(&c), "{c}");
+        }
+    }
+
+    #[test]
+    fn start_values_are_the_papers_nominal_parameters() {
+        let v = Values::from_start(md::VARIABLES);
+        assert_eq!(params(&v), PlantParams::NOMINAL);
+        assert_eq!(v.r(vr::V_MAX), 24.0);
+        assert_eq!(v.r(vr::D_OMEGA), 2.5);
+        assert_eq!(v.i(vr::INTEGRATOR), 3);
+    }
+}
