@@ -1,0 +1,106 @@
+"""The fixed-step co-simulation master coupling the plant and the controller FMUs.
+
+At each communication point t_k: read the plant outputs, set them as controller inputs, read
+the controller output (a direct function of those inputs), set it as plant inputs, record,
+then step both FMUs from t_k to t_k+1. The controller therefore acts on the current
+measurement without delay, as a sampled controller with zero-order hold does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import RunSpec
+from .fmu import Slave
+
+PLANT_ID = "Heli2DofPlant"
+CONTROLLER_ID = "Heli2DofController"
+MEASURED = ["theta", "psi", "dtheta", "dpsi"]
+CONTROLLER_OUT = ["Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d"]
+ESTIMATES = [f"W_hat_{i}_{j}" for j in (1, 2) for i in range(1, 6)] + [f"g_hat_{i}_{j}" for j in (1, 2) for i in (1, 2)]
+FLAGS = ["adapting", "saturated"]
+PLANT_IN = ["Vp", "Vy", "d_theta", "d_psi"]
+
+
+@dataclass
+class RunResult:
+    spec: RunSpec
+    columns: dict[str, np.ndarray]
+    controller_params: dict[str, float]
+    log: list[str]
+
+
+def time_grid(start: float, stop: float, h: float) -> np.ndarray:
+    """Communication points start, start+h, ..., stop (the last step shortened if needed)."""
+    n = int(np.ceil((stop - start) / h - 1e-9))
+    t = start + h * np.arange(n + 1)
+    t[-1] = stop
+    return t
+
+
+def configure_plant(plant: Slave, spec: RunSpec) -> None:
+    values = {k: plant.start_value(k) * f for k, f in spec.plant_scale.items()}
+    values.update(spec.plant)
+    plant.set(values)
+
+
+def simulate(spec: RunSpec, fmu_dir: Path) -> RunResult:
+    t = time_grid(0.0, spec.stop_time, spec.step)
+    with Slave(fmu_dir / f"{PLANT_ID}.fmu", "plant") as plant, Slave(fmu_dir / f"{CONTROLLER_ID}.fmu", "controller") as ctrl:
+        for s in (plant, ctrl):
+            s.instantiate()
+            s.setup(0.0, spec.stop_time)
+            s.enter_init()
+        configure_plant(plant, spec)
+        ctrl.set({**spec.controller, "law": spec.law})
+        plant.exit_init()
+        ctrl.exit_init()
+
+        y_vr = plant.vrs(MEASURED)
+        u_in_vr = plant.vrs(["Vp", "Vy"])
+        c_in_vr = ctrl.vrs(MEASURED)
+        rec_names = CONTROLLER_OUT + ESTIMATES
+        rec_vr = ctrl.vrs(rec_names)
+        flag_vr = ctrl.vrs(FLAGS)
+        refused_vr = ctrl.vrs(["refused_updates"])
+        d_vr = plant.vrs(["d_theta", "d_psi"])
+
+        n = len(t)
+        y = np.empty((n, len(MEASURED)))
+        rec = np.empty((n, len(rec_names)))
+        flags = np.empty((n, len(FLAGS)), dtype=bool)
+        refused = np.empty(n, dtype=np.int64)
+        d_in = np.empty((n, 2))
+        for k in range(n):
+            yk = plant.get_real(y_vr)
+            ctrl.time = plant.time = float(t[k])
+            ctrl.set_real(c_in_vr, yk)
+            rk = ctrl.get_real(rec_vr)
+            plant.set_real(u_in_vr, rk[:2])
+            y[k] = yk
+            rec[k] = rk
+            flags[k] = ctrl.get_boolean(flag_vr)
+            refused[k] = ctrl.get_integer(refused_vr)[0]
+            d_in[k] = plant.get_real(d_vr)
+            if k + 1 < n:
+                h = float(t[k + 1] - t[k])
+                ctrl.do_step(float(t[k]), h)
+                plant.do_step(float(t[k]), h)
+        params = {name: float(v) for name, v in zip(
+            ["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"],
+            ctrl.get_real(ctrl.vrs(["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"])),
+        )}
+        params["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
+        log = plant.log + ctrl.log
+
+    cols: dict[str, np.ndarray] = {"time": t}
+    cols.update({name: y[:, i] for i, name in enumerate(MEASURED)})
+    cols.update({name: rec[:, i] for i, name in enumerate(rec_names)})
+    cols.update({name: flags[:, i] for i, name in enumerate(FLAGS)})
+    cols["refused_updates"] = refused
+    cols["d_theta"] = d_in[:, 0]
+    cols["d_psi"] = d_in[:, 1]
+    return RunResult(spec=spec, columns=cols, controller_params=params, log=log)

@@ -1,0 +1,160 @@
+"""One FMU instance driven through fmpy, with names instead of value references, the FMU's
+log captured, and every failure turned into an error that names the FMU, the call and the time."""
+
+from __future__ import annotations
+
+import shutil
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy import calloc, free  # type: ignore[attr-defined]
+from fmpy.logging import addLoggerProxy
+
+
+class FmuError(RuntimeError):
+    """An FMI call failed; the message says which FMU, which call, at what time, and what the
+    FMU logged."""
+
+
+@dataclass
+class Slave:
+    path: Path
+    instance_name: str
+    log: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.md = read_model_description(str(self.path), validate=False)
+        self.model_identifier: str = self.md.coSimulation.modelIdentifier
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.time = 0.0
+        self._unzipped = extract(str(self.path))
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzipped,
+            modelIdentifier=self.model_identifier,
+            instanceName=self.instance_name,
+        )
+        # Keep the callback objects alive as long as the instance.
+        self._logger = fmi2CallbackLoggerTYPE(self._on_log)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self._instantiated = False
+
+    def _on_log(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+        self.log.append(f"[{category.decode(errors='replace')}] {message.decode(errors='replace')}")
+
+    def call(self, what: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except FMICallException as e:
+            last = self.log[-1] if self.log else "(nothing logged)"
+            raise FmuError(f"{self.model_identifier} ({self.instance_name}): {what} failed at t = {self.time:g}: {e}; FMU log: {last}") from e
+
+    def vrs(self, names: Sequence[str]) -> list[int]:
+        try:
+            return [self.variables[n].valueReference for n in names]
+        except KeyError as e:
+            raise FmuError(f"{self.model_identifier} has no variable {e.args[0]!r}") from None
+
+    def instantiate(self, logging_on: bool = False) -> None:
+        try:
+            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+        except Exception as e:  # fmpy raises a bare Exception when fmi2Instantiate returns NULL
+            raise FmuError(f"{self.model_identifier}: fmi2Instantiate failed: {self.log[-1] if self.log else e}") from e
+        self._instantiated = True
+
+    def set(self, values: dict[str, Any]) -> None:
+        """Set variables by name, converting enumeration item names and booleans."""
+        reals: dict[int, float] = {}
+        ints: dict[int, int] = {}
+        bools: dict[int, bool] = {}
+        for name, value in values.items():
+            v = self.variables.get(name)
+            if v is None:
+                raise FmuError(f"{self.model_identifier} has no variable {name!r}")
+            if v.type == "Real":
+                reals[v.valueReference] = float(value)
+            elif v.type == "Enumeration":
+                ints[v.valueReference] = self._enum_value(v, value)
+            elif v.type == "Integer":
+                ints[v.valueReference] = int(value)
+            elif v.type == "Boolean":
+                bools[v.valueReference] = bool(value)
+        if reals:
+            self.call(f"fmi2SetReal({list(reals)})", self._fmu.setReal, list(reals), list(reals.values()))
+        if ints:
+            self.call(f"fmi2SetInteger({list(ints)})", self._fmu.setInteger, list(ints), list(ints.values()))
+        if bools:
+            self.call(f"fmi2SetBoolean({list(bools)})", self._fmu.setBoolean, list(bools), list(bools.values()))
+
+    def _enum_value(self, v: Any, value: Any) -> int:
+        if isinstance(value, str):
+            items = {i.name: int(i.value) for i in v.declaredType.items}
+            if value not in items:
+                raise FmuError(f"{self.model_identifier}.{v.name}: {value!r} is not one of {sorted(items)}")
+            return items[value]
+        return int(value)
+
+    def start_value(self, name: str) -> float:
+        v = self.variables[name]
+        return float(v.start)
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self.call("fmi2GetReal", self._fmu.getReal, vrs)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self.call("fmi2GetInteger", self._fmu.getInteger, vrs)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return self.call("fmi2GetBoolean", self._fmu.getBoolean, vrs)
+
+    def set_real(self, vrs: list[int], values: Sequence[float]) -> None:
+        self.call("fmi2SetReal", self._fmu.setReal, vrs, list(values))
+
+    def setup(self, start: float, stop: float) -> None:
+        self.time = start
+        self.call("fmi2SetupExperiment", self._fmu.setupExperiment, startTime=start, stopTime=stop)
+
+    def enter_init(self) -> None:
+        self.call("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
+
+    def exit_init(self) -> None:
+        self.call("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.time = t
+        self.call("fmi2DoStep", self._fmu.doStep, currentCommunicationPoint=t, communicationStepSize=h)
+
+    @property
+    def raw(self) -> FMU2Slave:
+        return self._fmu
+
+    def close(self) -> None:
+        if self._instantiated:
+            try:
+                self._fmu.terminate()
+            except FMICallException:
+                pass  # terminate is not allowed from every state (e.g. Error); free anyway
+            self._fmu.freeInstance()
+            self._instantiated = False
+        shutil.rmtree(self._unzipped, ignore_errors=True)
+
+    def __enter__(self) -> "Slave":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
