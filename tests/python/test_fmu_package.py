@@ -1,0 +1,99 @@
+"""The packaged FMUs as files: schema, static checks, exported symbols, dependencies, docs."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+COMMON_CS = """GetTypesPlatform GetVersion SetDebugLogging Instantiate FreeInstance SetupExperiment
+EnterInitializationMode ExitInitializationMode Terminate Reset GetReal GetInteger GetBoolean GetString
+SetReal SetInteger SetBoolean SetString GetFMUstate SetFMUstate FreeFMUstate SerializedFMUstateSize
+SerializeFMUstate DeSerializeFMUstate GetDirectionalDerivative SetRealInputDerivatives
+GetRealOutputDerivatives DoStep CancelStep GetStatus GetRealStatus GetIntegerStatus GetBooleanStatus
+GetStringStatus""".split()
+ME_STUBS = """EnterEventMode NewDiscreteStates EnterContinuousTimeMode CompletedIntegratorStep SetTime
+SetContinuousStates GetDerivatives GetEventIndicators GetContinuousStates GetNominalsOfContinuousStates""".split()
+SYSTEM_LIBS = re.compile(r"^(linux-vdso|libc|libm|libgcc_s|ld-linux-x86-64|libpthread|libdl|librt)\.so")
+
+FMUS = ["Heli2DofPlant", "Heli2DofController"]
+
+
+@pytest.fixture(params=FMUS)
+def fmu(request: pytest.FixtureRequest, fmu_dir: Path) -> Path:
+    return fmu_dir / f"{request.param}.fmu"
+
+
+def extract_so(fmu: Path, tmp_path: Path) -> Path:
+    with zipfile.ZipFile(fmu) as z:
+        name = f"binaries/linux64/{fmu.stem}.so"
+        z.extract(name, tmp_path)
+    return tmp_path / name
+
+
+def test_fmpy_validate_finds_no_problems(fmu: Path) -> None:
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_fmu_manipulation_toolbox_check_passes(fmu: Path) -> None:
+    fmutool = Path(sys.executable).parent / "fmutool"
+    r = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "compliant with FMI-2.0" in r.stdout + r.stderr
+
+
+def test_exports_exactly_the_fmi2_api(fmu: Path, tmp_path: Path) -> None:
+    so = extract_so(fmu, tmp_path)
+    out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
+    symbols = {line.split()[-1] for line in out.splitlines() if line.strip()}
+    assert symbols == {f"fmi2{n}" for n in COMMON_CS + ME_STUBS}
+    assert len(COMMON_CS) == 34 and len(ME_STUBS) == 10
+
+
+def test_binary_depends_only_on_system_libraries(fmu: Path, tmp_path: Path) -> None:
+    so = extract_so(fmu, tmp_path)
+    out = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout
+    libs = [line.split()[0] for line in out.splitlines() if line.strip()]
+    assert libs, out
+    assert all(SYSTEM_LIBS.match(Path(lib).name) for lib in libs), libs
+
+
+def test_archive_layout_is_deterministic_and_documented(fmu: Path) -> None:
+    with zipfile.ZipFile(fmu) as z:
+        names = z.namelist()
+        assert names == sorted(names)
+        assert {"modelDescription.xml", "documentation/index.html", f"binaries/linux64/{fmu.stem}.so"} <= set(names)
+        assert all(not n.startswith(("/", "./")) and "\\" not in n for n in names)
+        assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in z.infolist())
+        doc = z.read("documentation/index.html").decode()
+    md = read_model_description(str(fmu))
+    for v in md.modelVariables:
+        assert f"<code>{v.name}</code>" in doc, v.name
+    assert "Equations" in doc
+
+
+def test_metadata_is_complete(fmu: Path) -> None:
+    md = read_model_description(str(fmu))
+    assert re.fullmatch(r"\{[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}\}", md.guid)
+    assert md.generationTool and md.generationDateAndTime
+    assert md.defaultExperiment.stopTime == "10" and md.defaultExperiment.stepSize == "0.001"
+    cs = md.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
+    assert not cs.canInterpolateInputs and not cs.providesDirectionalDerivative
+    for v in md.modelVariables:
+        assert v.description, v.name
+        if v.type == "Real" and not v.name.startswith(("W_hat", "Gamma")):
+            unit = v.unit or (v.declaredType.unit if v.declaredType else None)
+            assert unit, f"{v.name} has no unit"
+    assert {c.name for c in md.logCategories} >= {"logEvents", "logStatusWarning", "logStatusError", "logFmiCalls"}
+
+
+def test_guids_differ_between_the_fmus(fmu_dir: Path) -> None:
+    guids = {read_model_description(str(fmu_dir / f"{f}.fmu")).guid for f in FMUS}
+    assert len(guids) == 2
