@@ -162,12 +162,16 @@ impl<M: FmuModel> Instance<M> {
         self.logging_on && self.category_enabled(CAT_CALLS)
     }
 
-    /// Send one message to the host. Errors and fatals are always reported; the rest only with
-    /// logging on and the category enabled. The text travels as the argument of "%s", never as
-    /// the format string.
+    /// Send one message to the host. Errors and fatals are always reported; warnings unless
+    /// their category was switched off; the rest only with logging on and the category
+    /// enabled. The text travels as the argument of "%s", never as the format string.
     pub fn log(&self, status: Status, category: &str, msg: &str) {
-        let always = status >= Status::Error;
-        if !(always || self.logging_on && self.category_enabled(category)) {
+        let report = match status {
+            Status::Error | Status::Fatal => true,
+            Status::Warning | Status::Discard => self.category_enabled(category),
+            _ => self.logging_on && self.category_enabled(category),
+        };
+        if !report {
             return;
         }
         let Some(logger) = self.callbacks.logger else {

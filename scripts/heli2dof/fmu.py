@@ -4,6 +4,7 @@ log captured, and every failure turned into an error that names the FMU, the cal
 from __future__ import annotations
 
 import shutil
+import ctypes
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +28,12 @@ class FmuError(RuntimeError):
     FMU logged."""
 
 
+def _route_log(env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+    if env:
+        target = ctypes.cast(env, ctypes.POINTER(ctypes.py_object)).contents.value
+        target.append(f"[{category.decode(errors='replace')}] {message.decode(errors='replace')}")
+
+
 @dataclass
 class Slave:
     path: Path
@@ -46,16 +53,18 @@ class Slave:
             instanceName=self.instance_name,
         )
         # Keep the callback objects alive as long as the instance.
-        self._logger = fmi2CallbackLoggerTYPE(self._on_log)
+        # fmpy's native logger proxy (needed to expand the variadic message) forwards every
+        # instance's messages to the Python logger registered last; the component environment
+        # carries each instance's own log list, so messages still land where they belong.
+        self._logger = fmi2CallbackLoggerTYPE(_route_log)
+        self._log_ref = ctypes.py_object(self.log)
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger
+        self._callbacks.componentEnvironment = ctypes.cast(ctypes.pointer(self._log_ref), ctypes.c_void_p)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._callbacks))
         self._instantiated = False
-
-    def _on_log(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
-        self.log.append(f"[{category.decode(errors='replace')}] {message.decode(errors='replace')}")
 
     def call(self, what: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
         try:
