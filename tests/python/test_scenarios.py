@@ -1,0 +1,128 @@
+"""The main job: all four scenarios through the real FMUs, the claims that reproduce, the
+outputs, and failure behaviour."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_scenarios
+from heli2dof.metrics import total_variation, worst
+
+SCEN = ("S1", "S2", "S3", "S4")
+LAWS = ("srasmc", "smc")
+REQUIRED = ["time", "theta", "psi", "theta_d", "psi_d", "Vp", "Vy", "s_theta", "s_psi"]
+# Stated bound for SRASMC's error after the move in every scenario (the paper's 0.4 % holds
+# in S1-S3; S4 measures about 0.54 %, see report.md).
+SRASMC_ERROR_BOUND_PCT = 0.6
+
+
+@pytest.fixture(scope="module")
+def metrics(results: Path) -> dict[tuple[str, str], dict]:
+    data = json.loads((results / "metrics.json").read_text())
+    return {(m["scenario"], m["law"]): m for m in data["runs"] if not m["variant"]}
+
+
+def test_every_output_is_written(results: Path) -> None:
+    for s in SCEN:
+        assert (results / f"fig_{s}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (results / f"fig_{s}.png").stat().st_size > 20_000
+        for law in LAWS:
+            header = (results / f"{s}_{law}.csv").read_text().splitlines()[0].split(",")
+            assert set(REQUIRED) <= set(header)
+            if law == "srasmc":
+                assert {"W_hat_1_1", "g_hat_2_2", "adapting"} <= set(header)
+    report = (results / "report.md").read_text()
+    assert "## Claims" in report and "## Beyond the paper" in report and "## Assumptions" in report
+    for s in SCEN:
+        assert f"fig_{s}.png" in report
+    assert (results / "HeliClosedLoop.ssp").is_file()
+    assert not list(results.glob(".staging-*"))
+
+
+def test_csv_has_one_row_per_communication_point(results: Path) -> None:
+    data = np.loadtxt(results / "S1_srasmc.csv", delimiter=",", skiprows=1)
+    assert data.shape[0] == 10_001
+    assert np.allclose(np.diff(data[:, 0]), 1e-3)
+
+
+def test_all_main_runs_stay_bounded(metrics: dict) -> None:
+    assert all(metrics[(s, law)]["bounded"] for s in SCEN for law in LAWS)
+
+
+def test_srasmc_tracks_in_every_scenario(metrics: dict) -> None:
+    for s in SCEN:
+        e = worst(metrics[(s, "srasmc")], "max_error_after_move_pct")
+        assert e < SRASMC_ERROR_BOUND_PCT, f"{s}: {e} %"
+    for s in ("S1", "S2", "S3"):
+        assert worst(metrics[(s, "srasmc")], "max_error_after_move_pct") < 0.4
+
+
+def test_nominal_settling_near_0_8_s(metrics: dict) -> None:
+    for s in ("S1", "S2"):
+        for law in LAWS:
+            assert worst(metrics[(s, law)], "settling_time_5pct_s") <= 0.85
+
+
+def test_smc_chatters_many_times_more_than_srasmc(metrics: dict) -> None:
+    for s in SCEN:
+        ratio = total_variation(metrics[(s, "smc")]) / total_variation(metrics[(s, "srasmc")])
+        assert ratio > 10, f"{s}: {ratio}"
+
+
+def test_smc_pitch_error_under_parameter_variation_is_well_above_srasmcs(metrics: dict) -> None:
+    for s in ("S3", "S4"):
+        smc = metrics[(s, "smc")]["theta"]["max_error_after_move_pct"]
+        srasmc = metrics[(s, "srasmc")]["theta"]["max_error_after_move_pct"]
+        assert smc > 10 * srasmc and smc > 3.0, (s, smc, srasmc)
+
+
+def test_claims_table_states_a_verdict_for_every_claim(results: Path) -> None:
+    claims = json.loads((results / "metrics.json").read_text())["claims"]
+    assert len(claims) == 8
+    assert all(c["verdict"] in ("reproduces", "does not reproduce", "partly") for c in claims)
+    assert all(c["why"] for c in claims if c["verdict"] != "reproduces")
+
+
+def test_published_law_loses_step_tracking_and_freezing_restores_it(results: Path) -> None:
+    runs = {m["run"]: m for m in json.loads((results / "metrics.json").read_text())["runs"]}
+    assert worst(runs["S1_step_srasmc"], "max_error_after_move_pct") > 50
+    assert worst(runs["S1_step_smc"], "max_error_after_move_pct") < 1
+    for s in ("S1", "S2"):
+        assert worst(runs[f"{s}_step_freeze_srasmc"], "max_error_after_move_pct") < 1
+
+
+def test_command_line_overrides(tmp_path: Path, fmu_dir: Path) -> None:
+    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1", "--laws", "srasmc", "--stop-time", "2", "--step", "2e-3",
+                      "--no-variants", "--set", "controller.K_theta=30")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.glob("*.csv")) == ["S1_srasmc.csv"]
+    data = np.loadtxt(tmp_path / "S1_srasmc.csv", delimiter=",", skiprows=1)
+    assert data.shape[0] == 1001 and data[-1, 0] == 2.0
+    spec = json.loads((tmp_path / "metrics.json").read_text())["specs"][0]
+    assert spec["controller"]["K_theta"] == 30
+
+
+def test_user_scenario_file_adds_a_scenario(tmp_path: Path, fmu_dir: Path) -> None:
+    extra = tmp_path / "mine.toml"
+    extra.write_text('[scenario.S5]\ntitle = "heavier"\nplant_scale = { m = 1.5 }\nstop_time = 1.0\n')
+    out = tmp_path / "out"
+    r = run_scenarios(out, fmu_dir, "--scenario-file", str(extra), "--scenarios", "S5", "--no-variants")
+    assert r.returncode == 0, r.stderr
+    assert (out / "S5_srasmc.csv").is_file() and (out / "S5_smc.csv").is_file()
+
+
+def test_failing_fmu_call_gives_a_clear_error_and_no_partial_results(tmp_path: Path, fmu_dir: Path) -> None:
+    (tmp_path / "keep.txt").write_text("earlier results")
+    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1,S2", "--no-variants", "--set", "plant.m=-1")
+    assert r.returncode == 1
+    assert "Heli2DofPlant" in r.stderr and "fmi2SetReal" in r.stderr and "m = -1" in r.stderr
+    assert "No results were written" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_unknown_scenario_is_a_usage_error(tmp_path: Path, fmu_dir: Path) -> None:
+    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S9")
+    assert r.returncode == 2 and "unknown scenario" in r.stderr
