@@ -16,16 +16,28 @@ use std::process::{Command, ExitCode};
 
 type Res<T = ()> = Result<T, String>;
 
-const FMUS: [(&str, &str); 2] = [("plant-fmu", "Heli2DofPlant"), ("controller-fmu", "Heli2DofController")];
+const FMUS: [(&str, &str); 2] = [
+    ("plant-fmu", "Heli2DofPlant"),
+    ("controller-fmu", "Heli2DofController"),
+];
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 fn run(cmd: &mut Command) -> Res {
     eprintln!("xtask: running {cmd:?}");
-    let st = cmd.status().map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
-    if st.success() { Ok(()) } else { Err(format!("{cmd:?} failed with {st}")) }
+    let st = cmd
+        .status()
+        .map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
+    if st.success() {
+        Ok(())
+    } else {
+        Err(format!("{cmd:?} failed with {st}"))
+    }
 }
 
 fn cargo() -> Command {
@@ -49,9 +61,17 @@ fn ensure_debian_packages(pkgs: &[&str]) -> Res {
     if missing.is_empty() {
         return Ok(());
     }
-    let sudo = Command::new("id").arg("-u").output().map(|o| o.stdout != b"0\n").unwrap_or(true);
+    let sudo = Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| o.stdout != b"0\n")
+        .unwrap_or(true);
     let apt = |args: &[&str]| {
-        let mut c = if sudo { Command::new("sudo") } else { Command::new("apt-get") };
+        let mut c = if sudo {
+            Command::new("sudo")
+        } else {
+            Command::new("apt-get")
+        };
         if sudo {
             c.arg("apt-get");
         }
@@ -75,21 +95,43 @@ fn ensure_venv() -> Res {
     let text = std::fs::read(&req).map_err(|e| format!("{}: {e}", req.display()))?;
     let want = format!("{:x}", Sha256::digest(&text));
     let stamp = root().join(".venv/.requirements.sha256");
-    if venv_python().exists() && std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) {
+    if venv_python().exists()
+        && std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
+    {
         return Ok(());
     }
     if !venv_python().exists() {
         let py = ["python3.11", "python3"]
             .into_iter()
-            .find(|p| Command::new(p).arg("--version").output().is_ok_and(|o| o.status.success()))
+            .find(|p| {
+                Command::new(p)
+                    .arg("--version")
+                    .output()
+                    .is_ok_and(|o| o.status.success())
+            })
             .ok_or("no python3 on PATH")?;
-        if run(Command::new(py).args(["-m", "venv"]).arg(root().join(".venv"))).is_err() {
+        if run(Command::new(py)
+            .args(["-m", "venv"])
+            .arg(root().join(".venv")))
+        .is_err()
+        {
             // Debian's python3 needs python3-venv for ensurepip.
             ensure_debian_packages(&["python3-venv"])?;
-            run(Command::new(py).args(["-m", "venv", "--clear"]).arg(root().join(".venv")))?;
+            run(Command::new(py)
+                .args(["-m", "venv", "--clear"])
+                .arg(root().join(".venv")))?;
         }
     }
-    run(Command::new(venv_python()).args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"]).arg(&req))?;
+    run(Command::new(venv_python())
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "-r",
+        ])
+        .arg(&req))?;
     std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()))
 }
 
@@ -117,7 +159,8 @@ fn zip_bytes(mut entries: Vec<(String, Vec<u8>)>) -> Res<Vec<u8>> {
         .last_modified_time(zip::DateTime::default())
         .unix_permissions(0o644);
     for (name, data) in &entries {
-        zw.start_file(name.as_str(), opts).map_err(|e| e.to_string())?;
+        zw.start_file(name.as_str(), opts)
+            .map_err(|e| e.to_string())?;
         zw.write_all(data).map_err(|e| e.to_string())?;
     }
     Ok(zw.finish().map_err(|e| e.to_string())?.into_inner())
@@ -125,18 +168,26 @@ fn zip_bytes(mut entries: Vec<(String, Vec<u8>)>) -> Res<Vec<u8>> {
 
 fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
     let md_dir = root().join("modelDescription");
-    let src = std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
+    let src =
+        std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
     let xml = fmi2_md::rendered(&src)?;
     let md = fmi2_md::parse(&src)?;
-    let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html"))).map_err(|e| e.to_string())?;
+    let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html")))
+        .map_err(|e| e.to_string())?;
     let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
     let binary = std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))?;
     let mut entries = vec![
         ("modelDescription.xml".to_owned(), xml.into_bytes()),
         (format!("binaries/linux64/{id}.so"), binary),
-        ("documentation/index.html".to_owned(), fmi2_md::documentation_html(&md, &equations).into_bytes()),
+        (
+            "documentation/index.html".to_owned(),
+            fmi2_md::documentation_html(&md, &equations).into_bytes(),
+        ),
     ];
-    let win = root().join(format!("target/x86_64-pc-windows-gnu/release/{}.dll", id.to_lowercase()));
+    let win = root().join(format!(
+        "target/x86_64-pc-windows-gnu/release/{}.dll",
+        id.to_lowercase()
+    ));
     if let Ok(dll) = std::fs::read(&win) {
         entries.push((format!("binaries/win64/{id}.dll"), dll));
     }
@@ -174,7 +225,15 @@ fn python(module: &str, args: &[String]) -> Command {
 fn test(args: &[String]) -> Res {
     setup(true)?;
     run(cargo().args(["fmt", "--all", "--", "--check"]))?;
-    run(cargo().args(["clippy", "--workspace", "--all-targets", "--quiet", "--", "-D", "warnings"]))?;
+    run(cargo().args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--quiet",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
     fmus()?;
     run(cargo().args(["test", "--workspace", "--quiet"]))?;
     // pytest exits 5 when it collected nothing: that is a failure here, never a pass.
@@ -197,7 +256,9 @@ fn scenarios(args: &[String]) -> Res {
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let (cmd, rest) = args.split_first().map_or(("help", &[][..]), |(c, r)| (c.as_str(), r));
+    let (cmd, rest) = args
+        .split_first()
+        .map_or(("help", &[][..]), |(c, r)| (c.as_str(), r));
     let r = match cmd {
         "setup" => setup(true),
         "fmus" => fmus(),

@@ -45,8 +45,11 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
     let mut ctrl = ctrl_imp.instantiate_cs("controller", false, false).unwrap();
     assert_eq!(plant.get_version(), "2.0");
     assert_eq!(ctrl.get_types_platform(), "default");
-    plant.setup_experiment(None, 0.0, Some(N as f64 * H)).unwrap();
-    ctrl.setup_experiment(None, 0.0, Some(N as f64 * H)).unwrap();
+    plant
+        .setup_experiment(None, 0.0, Some(N as f64 * H))
+        .unwrap();
+    ctrl.setup_experiment(None, 0.0, Some(N as f64 * H))
+        .unwrap();
     plant.enter_initialization_mode().unwrap();
     ctrl.enter_initialization_mode().unwrap();
     if varied {
@@ -57,15 +60,27 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
         plant.set_real(&r, &vals).unwrap();
     }
     if disturbed {
-        plant.set_real(&[pv["d_amp_theta"], pv["d_amp_psi"]], &[0.75, 0.75]).unwrap();
+        plant
+            .set_real(&[pv["d_amp_theta"], pv["d_amp_psi"]], &[0.75, 0.75])
+            .unwrap();
     }
     plant.exit_initialization_mode().unwrap();
     ctrl.exit_initialization_mode().unwrap();
-    let y_vr: Vec<u32> = ["theta", "psi", "dtheta", "dpsi"].iter().map(|n| pv[*n]).collect();
-    let cin: Vec<u32> = ["theta", "psi", "dtheta", "dpsi"].iter().map(|n| cv[*n]).collect();
+    let y_vr: Vec<u32> = ["theta", "psi", "dtheta", "dpsi"]
+        .iter()
+        .map(|n| pv[*n])
+        .collect();
+    let cin: Vec<u32> = ["theta", "psi", "dtheta", "dpsi"]
+        .iter()
+        .map(|n| cv[*n])
+        .collect();
     let u_vr = [cv["Vp"], cv["Vy"]];
     let pin = [pv["Vp"], pv["Vy"]];
-    let mut run = Run { theta: vec![], psi: vec![], vp: vec![] };
+    let mut run = Run {
+        theta: vec![],
+        psi: vec![],
+        vp: vec![],
+    };
     let mut y = [0.0; 4];
     let mut u = [0.0; 2];
     for k in 0..N {
@@ -86,9 +101,16 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
 }
 
 fn direct(varied: bool, disturbed: bool) -> Run {
-    let p = if varied { PlantParams::NOMINAL.varied() } else { PlantParams::NOMINAL };
+    let p = if varied {
+        PlantParams::NOMINAL.varied()
+    } else {
+        PlantParams::NOMINAL
+    };
     let amp = if disturbed { 0.75 } else { 0.0 };
-    let dist = SineDisturbance { amp: Vec2::new(amp, amp), omega: 2.5 };
+    let dist = SineDisturbance {
+        amp: Vec2::new(amp, amp),
+        omega: 2.5,
+    };
     let cfg = ControllerConfig::paper();
     let mut est = Estimates::nominal(&cfg.p_nom);
     let det_min = ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs();
@@ -101,18 +123,33 @@ fn direct(varied: bool, disturbed: bool) -> Run {
         sine_omega: 1.0,
     };
     let mut s = PlantState::default();
-    let mut run = Run { theta: vec![], psi: vec![], vp: vec![] };
+    let mut run = Run {
+        theta: vec![],
+        psi: vec![],
+        vp: vec![],
+    };
     for k in 0..N {
         let t = k as f64 * H;
         // The FMU's clock after a step is the master's point plus the step, which can differ
         // in the last bit from k * H; the reference is evaluated on the FMU's clock.
         let t_fmu = if k == 0 { 0.0 } else { (k - 1) as f64 * H + H };
-        let out = cfg.output(&est, &Measurement { x: s.x, dx: s.dx }, &reference.at(t_fmu)).unwrap();
+        let out = cfg
+            .output(
+                &est,
+                &Measurement { x: s.x, dx: s.dx },
+                &reference.at(t_fmu),
+            )
+            .unwrap();
         run.theta.push(s.x[0]);
         run.psi.push(s.x[1]);
         run.vp.push(out.u[0]);
         cfg.adapt(&mut est, &out, H, det_min);
-        let inputs = StepInputs { params: &p, u: out.u, d_ext: Vec2::zeros(), d_int: &dist };
+        let inputs = StepInputs {
+            params: &p,
+            u: out.u,
+            d_ext: Vec2::zeros(),
+            d_int: &dist,
+        };
         s = advance(Method::Rk4, &inputs, t, &s, H, 1e-3);
     }
     run
@@ -123,8 +160,15 @@ fn closed_loop_through_the_fmi_crate_tracks_and_equals_the_direct_loop() {
     for (varied, disturbed) in [(false, false), (true, true)] {
         let a = via_fmi(varied, disturbed);
         let b = direct(varied, disturbed);
-        for (name, x, y) in [("theta", &a.theta, &b.theta), ("psi", &a.psi, &b.psi), ("Vp", &a.vp, &b.vp)] {
-            let first = x.iter().zip(y).position(|(p, q)| p.to_bits() != q.to_bits());
+        for (name, x, y) in [
+            ("theta", &a.theta, &b.theta),
+            ("psi", &a.psi, &b.psi),
+            ("Vp", &a.vp, &b.vp),
+        ] {
+            let first = x
+                .iter()
+                .zip(y)
+                .position(|(p, q)| p.to_bits() != q.to_bits());
             assert!(
                 first.is_none(),
                 "{name} differs first at step {first:?}: {:?} vs {:?} (varied {varied}, disturbed {disturbed})",
@@ -133,7 +177,10 @@ fn closed_loop_through_the_fmi_crate_tracks_and_equals_the_direct_loop() {
             );
         }
         let (th, ps) = (a.theta[N - 1], a.psi[N - 1]);
-        assert!((th - 0.3).abs() < 0.003 && (ps - 0.5).abs() < 0.003, "final ({th}, {ps})");
+        assert!(
+            (th - 0.3).abs() < 0.003 && (ps - 0.5).abs() < 0.003,
+            "final ({th}, {ps})"
+        );
     }
 }
 
