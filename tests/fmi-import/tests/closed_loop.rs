@@ -2,6 +2,9 @@
 //! packaged FMUs and runs the closed loop; the result must equal, bit for bit, the same loop
 //! written directly over the `heli` crate.
 
+// Test code runs in the test harness, not in a host process: panicking on failure is the point.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
 use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::traits::FmiImport;
