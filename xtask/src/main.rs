@@ -137,7 +137,7 @@ fn ensure_venv() -> Res {
 
 fn setup(with_rust_importer: bool) -> Res {
     if with_rust_importer {
-        ensure_debian_packages(&["libclang-dev"])?;
+        ensure_debian_packages(&["libclang-dev", "valgrind", "gcc"])?;
     }
     ensure_venv()
 }
