@@ -142,4 +142,27 @@ mod tests {
         longer.push(0);
         assert!(decode::<(f64, Vec<u32>)>("{g}", &longer).is_err());
     }
+
+    const GUID: &str = "{g}";
+
+    proptest::proptest! {
+        #[test]
+        fn decode_never_panics_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..256)) {
+            let _ = decode::<(f64, Vec<u32>)>("{g}", &bytes);
+        }
+
+        #[test]
+        fn decode_refuses_every_edit_of_a_valid_blob(pos in 0usize..64, byte in proptest::prelude::any::<u8>(), cut in 0usize..64) {
+            let b = encode(GUID, &(2.5f64, vec![7u32; 5])).unwrap();
+            let mut c = b.clone();
+            let p = pos % c.len();
+            proptest::prop_assume!(c[p] != byte);
+            c[p] = byte;
+            let edited = decode::<(f64, Vec<u32>)>(GUID, &c).is_err();
+            proptest::prop_assert!(edited);
+            let cut = cut % b.len();
+            let truncated = decode::<(f64, Vec<u32>)>(GUID, &b[..cut]).is_err();
+            proptest::prop_assert!(truncated);
+        }
+    }
 }

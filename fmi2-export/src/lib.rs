@@ -28,7 +28,7 @@ pub use vars::{Causality, Values, VarInfo, VarType, Variability};
 macro_rules! export_fmu {
     ($model:ty) => {
         #[allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
-        mod fmi2_exports {
+        pub mod fmi2_exports {
             use super::*;
             use std::ffi::{c_char, c_int};
             use $crate::ffi;

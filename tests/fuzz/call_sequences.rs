@@ -1,0 +1,338 @@
+//! Random sequences of FMI calls with random arguments, through the exported C functions of
+//! one FMU (shared by the plant and controller crates' tests via `#[path]`).
+//!
+//! Invariants: no call panics (that would surface as fmi2Fatal), every status is one of OK,
+//! Warning, Discard, Error, and every value read with status OK is finite. The default run is
+//! short (`cargo xtask test`); a long run: `PROPTEST_CASES=20000 cargo test --release -p
+//! plant-fmu --test fuzz_calls` (same for controller-fmu). Failures are shrunk and saved to
+//! `proptest-regressions/`, which is the corpus replayed first on every run.
+
+use proptest::prelude::*;
+use std::ffi::{c_char, c_int, c_void};
+
+pub type Comp = *mut c_void;
+
+pub struct Api {
+    pub guid: &'static str,
+    pub instantiate: unsafe extern "C" fn(
+        *const c_char,
+        c_int,
+        *const c_char,
+        *const c_char,
+        *const Callbacks,
+        c_int,
+        c_int,
+    ) -> Comp,
+    pub free: unsafe extern "C" fn(Comp),
+    pub setup: unsafe extern "C" fn(Comp, c_int, f64, f64, c_int, f64) -> Status,
+    pub enter: unsafe extern "C" fn(Comp) -> Status,
+    pub exit: unsafe extern "C" fn(Comp) -> Status,
+    pub terminate: unsafe extern "C" fn(Comp) -> Status,
+    pub reset: unsafe extern "C" fn(Comp) -> Status,
+    pub get_real: unsafe extern "C" fn(Comp, *const u32, usize, *mut f64) -> Status,
+    pub set_real: unsafe extern "C" fn(Comp, *const u32, usize, *const f64) -> Status,
+    pub get_integer: unsafe extern "C" fn(Comp, *const u32, usize, *mut c_int) -> Status,
+    pub set_integer: unsafe extern "C" fn(Comp, *const u32, usize, *const c_int) -> Status,
+    pub set_boolean: unsafe extern "C" fn(Comp, *const u32, usize, *const c_int) -> Status,
+    pub do_step: unsafe extern "C" fn(Comp, f64, f64, c_int) -> Status,
+    pub get_state: unsafe extern "C" fn(Comp, *mut *mut c_void) -> Status,
+    pub set_state: unsafe extern "C" fn(Comp, *mut c_void) -> Status,
+    pub free_state: unsafe extern "C" fn(Comp, *mut *mut c_void) -> Status,
+    pub state_size: unsafe extern "C" fn(Comp, *mut c_void, *mut usize) -> Status,
+    pub serialize: unsafe extern "C" fn(Comp, *mut c_void, *mut c_char, usize) -> Status,
+    pub deserialize: unsafe extern "C" fn(Comp, *const c_char, usize, *mut *mut c_void) -> Status,
+    pub debug_logging: unsafe extern "C" fn(Comp, c_int, usize, *const *const c_char) -> Status,
+    pub real_status: unsafe extern "C" fn(Comp, c_int, *mut f64) -> Status,
+}
+
+pub use fmi2_export::types::{CallbackFunctions as Callbacks, Status};
+
+/// Stable Rust cannot define a variadic function; the FMU always passes exactly one variadic
+/// pointer ("%s", text), which the x86-64 and AArch64 C ABIs deliver like a sixth fixed
+/// argument, so a six-argument function stands in for the variadic logger in this test.
+extern "C" fn logger6(
+    _: *mut c_void,
+    _: *const c_char,
+    _: Status,
+    _: *const c_char,
+    _: *const c_char,
+    _: *const c_char,
+) {
+}
+
+#[derive(Debug, Clone)]
+pub enum Op {
+    SetReal(u32, f64),
+    SetInteger(u32, i32),
+    SetBoolean(u32, i32),
+    GetReal(u32),
+    GetInteger(u32),
+    GetRealNull,
+    DoStep(f64, f64),
+    Setup(f64, Option<f64>),
+    Enter,
+    Exit,
+    Terminate,
+    Reset,
+    GetState,
+    SetState(usize),
+    FreeState(usize),
+    RoundTrip(usize, usize, u8),
+    Garbage(Vec<u8>),
+    Logging(bool, u8),
+}
+
+fn special_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        16 => -30.0..30.0f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(-1e308),
+        1 => Just(0.0),
+        1 => any::<f64>(),
+    ]
+}
+
+pub fn op(n_vars: u32) -> impl Strategy<Value = Op> {
+    let vr = 0..n_vars + 3;
+    prop_oneof![
+        6 => (vr.clone(), special_f64()).prop_map(|(v, x)| Op::SetReal(v, x)),
+        2 => (vr.clone(), -3..8i32).prop_map(|(v, x)| Op::SetInteger(v, x)),
+        1 => (vr.clone(), 0..3i32).prop_map(|(v, x)| Op::SetBoolean(v, x)),
+        3 => vr.clone().prop_map(Op::GetReal),
+        1 => vr.prop_map(Op::GetInteger),
+        1 => Just(Op::GetRealNull),
+        14 => (prop_oneof![12 => Just(0.0), 1 => Just(1e-13), 1 => Just(0.5)], prop_oneof![12 => Just(1e-3), 1 => Just(0.0), 1 => Just(-1.0), 1 => Just(0.25), 1 => Just(f64::NAN)])
+            .prop_map(|(dt, h)| Op::DoStep(dt, h)),
+        1 => (prop_oneof![Just(0.0), Just(f64::NAN), Just(1.0)], proptest::option::of(prop_oneof![Just(10.0), Just(-1.0)])).prop_map(|(a, b)| Op::Setup(a, b)),
+        2 => Just(Op::Enter),
+        2 => Just(Op::Exit),
+        1 => Just(Op::Terminate),
+        2 => Just(Op::Reset),
+        2 => Just(Op::GetState),
+        1 => (0..4usize).prop_map(Op::SetState),
+        1 => (0..4usize).prop_map(Op::FreeState),
+        3 => (0..4usize, 0..64usize, prop_oneof![2 => Just(0u8), 1 => any::<u8>()]).prop_map(|(a, b, c)| Op::RoundTrip(a, b, c)),
+        1 => proptest::collection::vec(any::<u8>(), 0..80).prop_map(Op::Garbage),
+        1 => (any::<bool>(), 0..7u8).prop_map(|(a, b)| Op::Logging(a, b)),
+    ]
+}
+
+fn ok_status(s: Status) -> bool {
+    matches!(
+        s,
+        Status::Ok | Status::Warning | Status::Discard | Status::Error
+    )
+}
+
+/// What a sequence reached: evidence that the fuzzer gets past the first refusals.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Reached {
+    pub steps: usize,
+    pub restores: usize,
+    pub refused: usize,
+}
+
+/// Run one sequence; returns a description of the first broken invariant.
+pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
+    let mut reached = Reached::default();
+    #[allow(unsafe_code)]
+    // SAFETY: see `logger6`.
+    let logger = unsafe {
+        std::mem::transmute::<
+            extern "C" fn(
+                *mut c_void,
+                *const c_char,
+                Status,
+                *const c_char,
+                *const c_char,
+                *const c_char,
+            ),
+            fmi2_export::types::Logger,
+        >(logger6)
+    };
+    let cb = Callbacks {
+        logger: Some(logger),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: std::ptr::null_mut(),
+    };
+    let guid = std::ffi::CString::new(api.guid).map_err(|e| e.to_string())?;
+    // SAFETY of everything below: the FMU's own exported functions, called with valid pointers
+    // (or deliberately NULL ones the API must refuse).
+    #[allow(unsafe_code)]
+    unsafe {
+        let c = (api.instantiate)(
+            c"fuzz".as_ptr(),
+            1,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &cb,
+            0,
+            0,
+        );
+        if c.is_null() {
+            return Err("instantiate failed".into());
+        }
+        let mut t = 0.0;
+        let mut states: Vec<*mut c_void> = Vec::new();
+        if ops.len().is_multiple_of(2) {
+            // Half the sequences start from StepComplete, so stepping paths get exercised.
+            (api.setup)(c, 0, 0.0, 0.0, 0, 0.0);
+            (api.enter)(c);
+            (api.exit)(c);
+        }
+        let cats = [
+            c"logEvents",
+            c"logFmiCalls",
+            c"logStatusWarning",
+            c"nope",
+            c"%s%n",
+            c"logStatusError",
+            c"logAll",
+        ];
+        for (k, o) in ops.iter().enumerate() {
+            let st = match o {
+                Op::SetReal(v, x) => (api.set_real)(c, v, 1, x),
+                Op::SetInteger(v, x) => (api.set_integer)(c, v, 1, x),
+                Op::SetBoolean(v, x) => (api.set_boolean)(c, v, 1, x),
+                Op::GetReal(v) => {
+                    let mut x = 0.0;
+                    let st = (api.get_real)(c, v, 1, &mut x);
+                    if st == Status::Ok && !x.is_finite() {
+                        return Err(format!("op {k} {o:?}: GetReal returned {x} with OK"));
+                    }
+                    st
+                }
+                Op::GetInteger(v) => {
+                    let mut x = 0;
+                    (api.get_integer)(c, v, 1, &mut x)
+                }
+                Op::GetRealNull => {
+                    let st = (api.get_real)(c, std::ptr::null(), 1, std::ptr::null_mut());
+                    if st != Status::Error {
+                        return Err(format!("op {k}: NULL arrays accepted"));
+                    }
+                    st
+                }
+                Op::DoStep(dt, h) => {
+                    // Restored states carry their own time: ask the FMU (fmi2LastSuccessfulTime).
+                    let mut now = 0.0;
+                    if (api.real_status)(c, 2, &mut now) == Status::Ok {
+                        t = now;
+                    }
+                    let st = (api.do_step)(c, t + dt, *h, 1);
+                    if st == Status::Ok {
+                        t += dt + h;
+                        reached.steps += 1;
+                    }
+                    st
+                }
+                Op::Setup(a, b) => {
+                    (api.setup)(c, 0, 0.0, *a, b.is_some() as c_int, b.unwrap_or(0.0))
+                }
+                Op::Enter => (api.enter)(c),
+                Op::Exit => (api.exit)(c),
+                Op::Terminate => (api.terminate)(c),
+                Op::Reset => {
+                    let st = (api.reset)(c);
+                    if st == Status::Ok {
+                        t = 0.0;
+                    }
+                    st
+                }
+                Op::GetState => {
+                    let mut s = std::ptr::null_mut();
+                    let st = (api.get_state)(c, &mut s);
+                    if st == Status::Ok {
+                        states.push(s);
+                    }
+                    st
+                }
+                Op::SetState(i) => match states.get(*i) {
+                    Some(s) => (api.set_state)(c, *s),
+                    None => (api.set_state)(c, (0x1000 + i) as *mut c_void),
+                },
+                Op::FreeState(i) => {
+                    if *i < states.len() {
+                        let mut s = states.remove(*i);
+                        (api.free_state)(c, &mut s)
+                    } else {
+                        let mut s = (0x2000 + i) as *mut c_void;
+                        (api.free_state)(c, &mut s)
+                    }
+                }
+                Op::RoundTrip(i, pos, flip) => match states.get(*i) {
+                    Some(s) => {
+                        let mut n = 0usize;
+                        let st = (api.state_size)(c, *s, &mut n);
+                        if st != Status::Ok {
+                            return Err(format!("op {k}: size of a live state failed"));
+                        }
+                        let mut buf = vec![0u8; n];
+                        (api.serialize)(c, *s, buf.as_mut_ptr() as *mut c_char, n);
+                        if let Some(b) = buf.get_mut(*pos) {
+                            *b ^= *flip;
+                        }
+                        let mut out = std::ptr::null_mut();
+                        let st = (api.deserialize)(c, buf.as_ptr() as *const c_char, n, &mut out);
+                        if st == Status::Ok {
+                            states.push(out);
+                            reached.restores += 1;
+                        } else if *flip == 0 || *pos >= n {
+                            return Err(format!("op {k}: an intact blob was refused"));
+                        }
+                        st
+                    }
+                    None => Status::Ok,
+                },
+                Op::Garbage(bytes) => {
+                    let mut out = std::ptr::null_mut();
+                    let st = (api.deserialize)(
+                        c,
+                        bytes.as_ptr() as *const c_char,
+                        bytes.len(),
+                        &mut out,
+                    );
+                    if st == Status::Ok {
+                        return Err(format!("op {k}: random bytes accepted as a state"));
+                    }
+                    st
+                }
+                Op::Logging(on, i) => {
+                    let p = cats.get(*i as usize).map_or(c"x".as_ptr(), |s| s.as_ptr());
+                    (api.debug_logging)(c, *on as c_int, 1, &p)
+                }
+            };
+            reached.refused += usize::from(st == Status::Error);
+            if std::env::var_os("FUZZ_DEBUG").is_some() && st == Status::Error {
+                eprintln!("{k}: {o:?} -> {st:?}");
+            }
+            if !ok_status(st) {
+                (api.free)(c);
+                return Err(format!("op {k} {o:?} returned {st:?}"));
+            }
+        }
+        (api.free)(c);
+    }
+    Ok(reached)
+}
+
+/// A fixed-seed batch: the fuzzer is not vacuous if it steps, restores and gets refused.
+pub fn coverage(api: &Api, n_vars: u32) -> Reached {
+    use proptest::strategy::ValueTree;
+    let mut runner = proptest::test_runner::TestRunner::deterministic();
+    let strat = proptest::collection::vec(op(n_vars), 1..120);
+    let mut total = Reached::default();
+    for _ in 0..200 {
+        if let Ok(tree) = strat.new_tree(&mut runner)
+            && let Ok(r) = run(api, &tree.current())
+        {
+            total.steps += r.steps;
+            total.restores += r.restores;
+            total.refused += r.refused;
+        }
+    }
+    total
+}
