@@ -35,7 +35,7 @@ fn api() -> driver::Api {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
     #[test]
     fn random_call_sequences_keep_the_invariants(ops in proptest::collection::vec(driver::op(heli2dofplant::md::VARIABLES.len() as u32), 1..120)) {
         let r = driver::run(&api(), &ops);
