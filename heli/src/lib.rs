@@ -7,6 +7,7 @@
 // Indices here are constants into fixed-size nalgebra vectors (x[0] is theta): they cannot fail.
 #![allow(clippy::indexing_slicing)]
 
+pub mod closed_loop;
 pub mod control;
 pub mod integrator;
 pub mod plant;

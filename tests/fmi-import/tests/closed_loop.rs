@@ -9,8 +9,9 @@ use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::traits::FmiImport;
 use heli::Vec2;
-use heli::control::{ControllerConfig, Estimates, Measurement};
-use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
+use heli::closed_loop::{self, Setup};
+use heli::control::ControllerConfig;
+use heli::integrator::{Method, SineDisturbance};
 use heli::plant::PlantParams;
 use heli::reference::{RefKind, Reference};
 use std::collections::HashMap;
@@ -95,8 +96,10 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
         run.theta.push(y[0]);
         run.psi.push(y[1]);
         run.vp.push(u[0]);
-        ctrl.do_step(t, H, true).unwrap();
-        plant.do_step(t, H, true).unwrap();
+        // Steps are differences of grid points, as in the fmpy master.
+        let h = (k + 1) as f64 * H - t;
+        ctrl.do_step(t, h, true).unwrap();
+        plant.do_step(t, h, true).unwrap();
     }
     plant.terminate().unwrap();
     ctrl.terminate().unwrap();
@@ -104,57 +107,32 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
 }
 
 fn direct(varied: bool, disturbed: bool) -> Run {
-    let p = if varied {
-        PlantParams::NOMINAL.varied()
-    } else {
-        PlantParams::NOMINAL
-    };
     let amp = if disturbed { 0.75 } else { 0.0 };
-    let dist = SineDisturbance {
-        amp: Vec2::new(amp, amp),
-        omega: 2.5,
+    let setup = Setup {
+        plant: if varied { PlantParams::NOMINAL.varied() } else { PlantParams::NOMINAL },
+        disturbance: SineDisturbance { amp: Vec2::new(amp, amp), omega: 2.5 },
+        v_max_plant: 24.0,
+        method: Method::Rk4,
+        h_max: 1e-3,
+        controller: ControllerConfig::paper(),
+        reference: Reference {
+            kind: RefKind::MinimumJerk,
+            target: Vec2::new(0.3, 0.5),
+            start: 0.0,
+            duration: 1.0,
+            sine_amp: Vec2::new(0.2, 0.2),
+            sine_omega: 1.0,
+        },
     };
-    let cfg = ControllerConfig::paper();
-    let mut est = Estimates::nominal(&cfg.p_nom);
-    let det_min = ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs();
-    let reference = Reference {
-        kind: RefKind::MinimumJerk,
-        target: Vec2::new(0.3, 0.5),
-        start: 0.0,
-        duration: 1.0,
-        sine_amp: Vec2::new(0.2, 0.2),
-        sine_omega: 1.0,
-    };
-    let mut s = PlantState::default();
-    let mut run = Run {
-        theta: vec![],
-        psi: vec![],
-        vp: vec![],
-    };
-    for k in 0..N {
-        let t = k as f64 * H;
-        // The FMU's clock after a step is the master's point plus the step, which can differ
-        // in the last bit from k * H; the reference is evaluated on the FMU's clock.
-        let t_fmu = if k == 0 { 0.0 } else { (k - 1) as f64 * H + H };
-        let out = cfg
-            .output(
-                &est,
-                &Measurement { x: s.x, dx: s.dx },
-                &reference.at(t_fmu),
-            )
-            .unwrap();
-        run.theta.push(s.x[0]);
-        run.psi.push(s.x[1]);
-        run.vp.push(out.u[0]);
-        cfg.adapt(&mut est, &out, H, det_min);
-        let inputs = StepInputs {
-            params: &p,
-            u: out.u,
-            d_ext: Vec2::zeros(),
-            d_int: &dist,
-        };
-        s = advance(Method::Rk4, &inputs, t, &s, H, 1e-3);
-    }
+    // The master above uses k * H as the communication points.
+    let grid: Vec<f64> = (0..N).map(|k| k as f64 * H).collect();
+    let mut run = Run { theta: vec![], psi: vec![], vp: vec![] };
+    closed_loop::run(&setup, &grid, |s| {
+        run.theta.push(s.state.x[0]);
+        run.psi.push(s.state.x[1]);
+        run.vp.push(s.out.u[0]);
+    })
+    .unwrap();
     run
 }
 
