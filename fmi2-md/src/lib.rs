@@ -99,9 +99,14 @@ fn num(n: roxmltree::Node, name: &str) -> Result<Option<f64>, String> {
         .transpose()
 }
 
+/// Parse a source description (with the GUID placeholder).
 pub fn parse(source: &str) -> Result<ModelDescription, String> {
-    let text = rendered(source)?;
-    let doc = roxmltree::Document::parse(&text).map_err(|e| e.to_string())?;
+    parse_rendered(&rendered(source)?)
+}
+
+/// Parse a packaged modelDescription.xml (GUID filled in).
+pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
+    let doc = roxmltree::Document::parse(text).map_err(|e| e.to_string())?;
     let root = doc.root_element();
     let child = |name: &str| root.children().find(|c| c.has_tag_name(name));
     let cs = child("CoSimulation").ok_or("no <CoSimulation> element")?;

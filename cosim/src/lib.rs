@@ -1,0 +1,145 @@
+//! `heli-cosim`: the fmpy master of `scripts/heli2dof/cosim.py`, call for call, in Rust through
+//! the `fmi` crate. Same scenario file, same call order, same CSV columns, so its results can
+//! be compared bit for bit with the Python master's, and its speed shows the FMUs' own cost.
+#![forbid(unsafe_code)]
+
+pub mod floor;
+pub mod fmu;
+pub mod scenario;
+
+use fmu::Fmu;
+use scenario::RunSpec;
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::Path;
+use toml::Value;
+
+pub const MEASURED: [&str; 4] = ["theta", "psi", "dtheta", "dpsi"];
+pub const CONTROLLER_OUT: [&str; 8] = ["Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d"];
+pub const ESTIMATES: [&str; 14] = [
+    "W_hat_1_1", "W_hat_2_1", "W_hat_3_1", "W_hat_4_1", "W_hat_5_1", "W_hat_1_2", "W_hat_2_2", "W_hat_3_2", "W_hat_4_2",
+    "W_hat_5_2", "g_hat_1_1", "g_hat_2_1", "g_hat_1_2", "g_hat_2_2",
+];
+
+/// The two imported FMUs.
+pub struct Pair {
+    pub plant: Fmu,
+    pub controller: Fmu,
+}
+
+impl Pair {
+    pub fn load(dir: &Path) -> Result<Self, String> {
+        Ok(Self { plant: Fmu::load(&dir.join("Heli2DofPlant.fmu"))?, controller: Fmu::load(&dir.join("Heli2DofController.fmu"))? })
+    }
+}
+
+/// Recorded columns in CSV order.
+pub struct Columns {
+    pub names: Vec<String>,
+    pub data: Vec<Vec<f64>>,
+}
+
+impl Columns {
+    pub fn get(&self, name: &str) -> Option<&[f64]> {
+        self.names.iter().position(|n| n == name).and_then(|i| self.data.get(i)).map(Vec::as_slice)
+    }
+
+    /// Shortest round-trip decimal for every value: parses back to the same bits.
+    pub fn write_csv(&self, path: &Path) -> Result<(), String> {
+        let tmp = path.with_extension("csv.tmp");
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(|e| e.to_string())?);
+        let rows = self.data.first().map_or(0, Vec::len);
+        let io = |e: std::io::Error| e.to_string();
+        writeln!(f, "{}", self.names.join(",")).map_err(io)?;
+        for r in 0..rows {
+            let line: Vec<String> = self.data.iter().map(|c| format!("{:?}", c.get(r).copied().unwrap_or(f64::NAN))).collect();
+            writeln!(f, "{}", line.join(",")).map_err(io)?;
+        }
+        f.flush().map_err(io)?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+    }
+}
+
+/// Communication points, exactly as the fmpy master computes them.
+pub fn grid(stop: f64, h: f64) -> Vec<f64> {
+    heli::closed_loop::time_grid(0.0, stop, h)
+}
+
+/// One closed-loop run: the call sequence of `cosim.py`'s `simulate`.
+pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
+    let t = grid(spec.stop_time, spec.step);
+    let mut plant = pair.plant.instantiate("plant")?;
+    let mut ctrl = pair.controller.instantiate("controller")?;
+    plant.setup(spec.stop_time)?;
+    ctrl.setup(spec.stop_time)?;
+    plant.enter_init()?;
+    ctrl.enter_init()?;
+    let mut pvals: BTreeMap<String, Value> = BTreeMap::new();
+    for (k, f) in &spec.plant_scale {
+        pvals.insert(k.clone(), Value::Float(pair.plant.start(k)? * f));
+    }
+    pvals.extend(spec.plant.clone());
+    plant.set_named(&pvals)?;
+    let mut cvals = spec.controller.clone();
+    cvals.insert("law".into(), Value::String(spec.law.clone()));
+    ctrl.set_named(&cvals)?;
+    plant.exit_init()?;
+    ctrl.exit_init()?;
+
+    let y_vr = pair.plant.vrs(&MEASURED)?;
+    let u_vr = pair.plant.vrs(&["Vp", "Vy"])?;
+    let c_in = pair.controller.vrs(&MEASURED)?;
+    let rec_names: Vec<&str> = CONTROLLER_OUT.iter().chain(ESTIMATES.iter()).copied().collect();
+    let rec_vr = pair.controller.vrs(&rec_names)?;
+    let flag_vr = pair.controller.vrs(&["adapting", "saturated"])?;
+    let refused_vr = pair.controller.vrs(&["refused_updates"])?;
+    let d_vr = pair.plant.vrs(&["d_theta", "d_psi"])?;
+
+    let n = t.len();
+    let mut y = [0.0; 4];
+    let mut rec = vec![0.0; rec_vr.len()];
+    let mut flags = [0i32; 2];
+    let mut refused = [0i32; 1];
+    let mut d = [0.0; 2];
+    let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    let mut push = |name: &'static str, v: f64| cols.entry(name).or_insert_with(|| Vec::with_capacity(n)).push(v);
+    for k in 0..n {
+        let tk = t.get(k).copied().unwrap_or_default();
+        plant.time = tk;
+        ctrl.time = tk;
+        plant.get_real(&y_vr, &mut y)?;
+        ctrl.set_real(&c_in, &y)?;
+        ctrl.get_real(&rec_vr, &mut rec)?;
+        plant.set_real(&u_vr, rec.get(..2).unwrap_or_default())?;
+        ctrl.get_boolean(&flag_vr, &mut flags)?;
+        ctrl.get_integer(&refused_vr, &mut refused)?;
+        plant.get_real(&d_vr, &mut d)?;
+        push("time", tk);
+        for (name, v) in MEASURED.iter().zip(y) {
+            push(name, v);
+        }
+        for (name, v) in CONTROLLER_OUT.iter().chain(ESTIMATES.iter()).zip(&rec) {
+            push(name, *v);
+        }
+        push("adapting", f64::from(flags[0]));
+        push("saturated", f64::from(flags[1]));
+        push("refused_updates", f64::from(refused[0]));
+        push("d_theta", d[0]);
+        push("d_psi", d[1]);
+        if let Some(&next) = t.get(k + 1) {
+            let h = next - tk;
+            ctrl.do_step(tk, h)?;
+            plant.do_step(tk, h)?;
+        }
+    }
+    let mut names: Vec<&str> = vec!["time"];
+    names.extend(MEASURED);
+    names.extend(["theta_d", "psi_d", "e_theta", "e_psi", "Vp", "Vy", "s_theta", "s_psi", "d_theta", "d_psi", "saturated"]);
+    if spec.law == "srasmc" {
+        names.extend(ESTIMATES);
+        names.extend(["adapting", "refused_updates"]);
+    }
+    let data = names.iter().map(|n| cols.remove(n).unwrap_or_default()).collect();
+    Ok(Columns { names: names.into_iter().map(str::to_owned).collect(), data })
+}

@@ -1,0 +1,162 @@
+//! `heli-cosim` (also `cargo xtask cosim`): run scenarios natively, time the suites, and tabulate
+//! the plant integrator's accuracy per cost.
+
+use clap::{Parser, Subcommand};
+use heli_cosim::{Pair, floor, scenario, simulate};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    /// Folder with Heli2DofPlant.fmu and Heli2DofController.fmu
+    #[arg(long, default_value = "target/fmu", global = true)]
+    fmu_dir: PathBuf,
+    /// Scenario file
+    #[arg(long, default_value = "scripts/scenarios.toml", global = true)]
+    scenario_file: PathBuf,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run scenarios and write <scenario>_<law>.csv into --out
+    Run {
+        #[arg(long, default_value = "results-native")]
+        out: PathBuf,
+        /// Comma-separated scenario names (default: all)
+        #[arg(long, value_delimiter = ',')]
+        scenarios: Option<Vec<String>>,
+        /// Comma-separated laws (default: srasmc,smc)
+        #[arg(long, value_delimiter = ',')]
+        laws: Option<Vec<String>>,
+    },
+    /// Time the 8-run suite through the FMUs and over the heli crate (no FMI); medians
+    Bench {
+        #[arg(long, default_value_t = 7)]
+        reps: usize,
+    },
+    /// Plant accuracy per cost: max state error of a 10-s open-loop run with recorded inputs
+    Accuracy {
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+    },
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match real_main(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("heli-cosim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main(cli: Cli) -> Result<(), String> {
+    let text = std::fs::read_to_string(&cli.scenario_file).map_err(|e| format!("{}: {e}", cli.scenario_file.display()))?;
+    match cli.cmd {
+        Cmd::Run { out, scenarios, laws } => {
+            let specs = scenario::runs(&text, scenarios.as_deref(), laws.as_deref())?;
+            let pair = Pair::load(&cli.fmu_dir)?;
+            std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+            for s in &specs {
+                let cols = simulate(&pair, s)?;
+                cols.write_csv(&out.join(format!("{}.csv", s.name())))?;
+            }
+            println!("wrote {} runs to {}", specs.len(), out.display());
+        }
+        Cmd::Bench { reps } => {
+            let specs = scenario::runs(&text, None, None)?;
+            let pair = Pair::load(&cli.fmu_dir)?;
+            let mut native = Vec::new();
+            let mut direct = Vec::new();
+            for _ in 0..reps {
+                let t0 = Instant::now();
+                for s in &specs {
+                    std::hint::black_box(simulate(&pair, s)?);
+                }
+                native.push(t0.elapsed().as_secs_f64() * 1e3);
+                let t0 = Instant::now();
+                for s in &specs {
+                    std::hint::black_box(floor::simulate(s)?);
+                }
+                direct.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            println!("suite_runs {}", specs.len());
+            println!("native_suite_ms {:.3}", median(native));
+            println!("floor_suite_ms {:.3}", median(direct));
+        }
+        Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
+    }
+    Ok(())
+}
+
+/// Replays the voltages of the S4 SRASMC run into the plant FMU alone, for every integrator
+/// setting, against RK4 at 1/64 of the default step.
+fn accuracy(cli: &Cli, text: &str, reps: usize) -> Result<(), String> {
+    let specs = scenario::runs(text, Some(&["S4".to_owned()]), Some(&["srasmc".to_owned()]))?;
+    let spec = specs.first().ok_or("no S4 scenario")?;
+    let pair = Pair::load(&cli.fmu_dir)?;
+    let cols = simulate(&pair, spec)?;
+    let vp = cols.get("Vp").ok_or("no Vp")?.to_vec();
+    let vy = cols.get("Vy").ok_or("no Vy")?.to_vec();
+    let t = cols.get("time").ok_or("no time")?.to_vec();
+    let run = |method: i32, h_max: f64| -> Result<(Vec<[f64; 4]>, f64), String> {
+        let mut times = Vec::new();
+        let mut states = Vec::new();
+        for _ in 0..reps {
+            let mut p = pair.plant.instantiate("accuracy")?;
+            p.setup(spec.stop_time)?;
+            p.enter_init()?;
+            let mut vals = std::collections::BTreeMap::new();
+            for (k, f) in &spec.plant_scale {
+                vals.insert(k.clone(), toml::Value::Float(pair.plant.start(k)? * f));
+            }
+            vals.extend(spec.plant.clone());
+            vals.insert("integrator".into(), toml::Value::Integer(i64::from(method)));
+            vals.insert("h_max".into(), toml::Value::Float(h_max));
+            p.set_named(&vals)?;
+            p.exit_init()?;
+            let (u_vr, y_vr) = (pair.plant.vrs(&["Vp", "Vy"])?, pair.plant.vrs(&heli_cosim::MEASURED)?);
+            let mut rec = Vec::with_capacity(t.len());
+            let mut y = [0.0; 4];
+            let t0 = Instant::now();
+            for k in 0..t.len() {
+                p.set_real(&u_vr, &[vp.get(k).copied().unwrap_or(0.0), vy.get(k).copied().unwrap_or(0.0)])?;
+                p.get_real(&y_vr, &mut y)?;
+                rec.push(y);
+                if let (Some(a), Some(b)) = (t.get(k), t.get(k + 1)) {
+                    p.do_step(*a, b - a)?;
+                }
+            }
+            times.push(t0.elapsed().as_secs_f64() * 1e9 / (t.len().saturating_sub(1).max(1)) as f64);
+            states = rec;
+        }
+        Ok((states, median(times)))
+    };
+    let (reference, _) = run(3, 1e-3 / 64.0)?;
+    let (finer, _) = run(3, 1e-3 / 128.0)?;
+    let err = |a: &[[f64; 4]], b: &[[f64; 4]]| {
+        a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max)
+    };
+    println!("reference RK4 h_max = {:e} s; its own change at half that step: {:.2e}", 1e-3 / 64.0, err(&reference, &finer));
+    println!("| integrator | h_max [s] | substeps per 1 ms | max state error [rad, rad/s] | ns per SetReal+GetReal+DoStep |");
+    println!("|---|---|---|---|---|");
+    for (name, m) in [("euler", 1), ("heun", 2), ("rk4", 3)] {
+        for div in [1.0, 2.0, 4.0, 16.0] {
+            let h = 1e-3 / div;
+            let (s, ns) = run(m, h)?;
+            println!("| {name} | {h:.3e} | {div} | {:.2e} | {ns:.0} |", err(&s, &reference));
+        }
+    }
+    Ok(())
+}
