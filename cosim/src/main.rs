@@ -38,6 +38,11 @@ enum Cmd {
         #[arg(long, default_value_t = 7)]
         reps: usize,
     },
+    /// Step one plant and one controller instance N times (a fixed workload for callgrind / perf)
+    Profile {
+        #[arg(long, default_value_t = 100_000)]
+        steps: usize,
+    },
     /// Plant accuracy per cost: max state error of a 10-s open-loop run with recorded inputs
     Accuracy {
         #[arg(long, default_value_t = 5)]
@@ -96,6 +101,26 @@ fn real_main(cli: Cli) -> Result<(), String> {
             println!("floor_suite_ms {:.3}", median(direct));
         }
         Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
+        Cmd::Profile { steps } => {
+            let pair = Pair::load(&cli.fmu_dir)?;
+            let mut p = pair.plant.instantiate("profile")?;
+            p.inst_setup_unbounded();
+            let mut c = pair.controller.instantiate("profile")?;
+            c.inst_setup_unbounded();
+            let (u_vr, y_vr) = (pair.plant.vrs(&["Vp", "Vy"])?, pair.plant.vrs(&heli_cosim::MEASURED)?);
+            let (m_vr, o_vr) = (pair.controller.vrs(&heli_cosim::MEASURED)?, pair.controller.vrs(&["Vp", "Vy"])?);
+            let (mut y, mut u) = ([0.0; 4], [0.0; 2]);
+            for k in 0..steps {
+                let t = k as f64 * 1e-3;
+                p.get_real(&y_vr, &mut y)?;
+                c.set_real(&m_vr, &y)?;
+                c.get_real(&o_vr, &mut u)?;
+                p.set_real(&u_vr, &u)?;
+                c.do_step(t, 1e-3)?;
+                p.do_step(t, 1e-3)?;
+            }
+            println!("final state {y:?}");
+        }
     }
     Ok(())
 }
