@@ -20,6 +20,9 @@ use md::vr;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Controller {
+    /// The configuration and reference read from the parameters (refreshed when one is set).
+    cfg: ControllerConfig,
+    reference: Option<Reference>,
     est: Estimates,
     /// `|det ĝ0|` below which an adaptation update is refused.
     det_min: f64,
@@ -98,29 +101,34 @@ fn config(v: &Values) -> Result<ControllerConfig, String> {
     })
 }
 
-fn reference(v: &Values, t: f64) -> Result<RefSample, String> {
+/// The built-in reference from the parameters, or `None` for the external reference inputs.
+fn reference_source(v: &Values) -> Result<Option<Reference>, String> {
     let kind = match v.i(vr::REFERENCE) {
         1 => RefKind::MinimumJerk,
         2 => RefKind::Step,
         3 => RefKind::Sine,
-        4 => {
-            return Ok(RefSample {
-                x: Vec2::new(v.r(vr::THETA_REF), v.r(vr::PSI_REF)),
-                dx: Vec2::new(v.r(vr::DTHETA_REF), v.r(vr::DPSI_REF)),
-                ddx: Vec2::new(v.r(vr::DDTHETA_REF), v.r(vr::DDPSI_REF)),
-            });
-        }
+        4 => return Ok(None),
         x => return Err(format!("reference = {x}: must be 1..4")),
     };
-    Ok(Reference {
+    Ok(Some(Reference {
         kind,
         target: Vec2::new(v.r(vr::THETA_TARGET), v.r(vr::PSI_TARGET)),
         start: v.r(vr::REF_START),
         duration: v.r(vr::REF_DURATION),
         sine_amp: Vec2::new(v.r(vr::SINE_AMP_THETA), v.r(vr::SINE_AMP_PSI)),
         sine_omega: v.r(vr::SINE_OMEGA),
+    }))
+}
+
+fn reference_at(source: &Option<Reference>, v: &Values, t: f64) -> RefSample {
+    match source {
+        Some(r) => r.at(t),
+        None => RefSample {
+            x: Vec2::new(v.r(vr::THETA_REF), v.r(vr::PSI_REF)),
+            dx: Vec2::new(v.r(vr::DTHETA_REF), v.r(vr::DPSI_REF)),
+            ddx: Vec2::new(v.r(vr::DDTHETA_REF), v.r(vr::DDPSI_REF)),
+        },
     }
-    .at(t))
 }
 
 fn write_estimates(v: &mut Values, est: &Estimates) {
@@ -160,11 +168,21 @@ impl FmuModel for Controller {
     fn new() -> Self {
         let est = Estimates::nominal(&PlantParams::NOMINAL);
         Self {
+            cfg: ControllerConfig::paper(),
+            reference: None,
             det_min: ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs(),
             est,
             last: ControlOutput::default(),
             refused: 0,
         }
+    }
+
+    fn update_parameters(&mut self, v: &Values) -> Result<(), String> {
+        let cfg = config(v)?;
+        cfg.gains.validate()?;
+        self.cfg = cfg;
+        self.reference = reference_source(v)?;
+        Ok(())
     }
 
     fn check_real(r: u32, x: f64) -> Result<(), String> {
@@ -189,6 +207,8 @@ impl FmuModel for Controller {
     fn initialize(&mut self, v: &mut Values, _t0: f64, log: &mut Log) -> Result<(), String> {
         let (cfg, est, det_min) = Self::validated(v)?;
         *self = Self {
+            cfg,
+            reference: reference_source(v)?,
             est,
             det_min,
             last: ControlOutput::default(),
@@ -214,7 +234,11 @@ impl FmuModel for Controller {
         initializing: bool,
         _log: &mut Log,
     ) -> Result<(), String> {
-        let cfg = config(v)?;
+        let (cfg, source) = if initializing {
+            (config(v)?, reference_source(v)?)
+        } else {
+            (self.cfg, self.reference)
+        };
         let mut est = self.est;
         if initializing {
             // The nominal parameters may still change in initialization mode: show the
@@ -225,7 +249,7 @@ impl FmuModel for Controller {
             x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
             dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
         };
-        let r = reference(v, t)?;
+        let r = reference_at(&source, v, t);
         let out = cfg
             .output(&est, &m, &r)
             .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;
@@ -246,8 +270,7 @@ impl FmuModel for Controller {
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, log: &mut Log) -> Result<(), String> {
-        let cfg = config(v)?;
-        let outcome = cfg.adapt(&mut self.est, &self.last, h, self.det_min);
+        let outcome = self.cfg.adapt(&mut self.est, &self.last, h, self.det_min);
         if outcome == Adaptation::Refused {
             if self.refused == 0 {
                 log.warning(format!(
@@ -256,9 +279,13 @@ impl FmuModel for Controller {
             }
             self.refused = self.refused.saturating_add(1);
         }
-        v.set_b(vr::ADAPTING, outcome == Adaptation::Applied);
+        let applied = outcome == Adaptation::Applied;
+        v.set_b(vr::ADAPTING, applied);
         v.set_i(vr::REFUSED_UPDATES, self.refused);
-        write_estimates(v, &self.est);
+        if applied {
+            // Only an applied update changes the estimates (most steps sit in the dead zone).
+            write_estimates(v, &self.est);
+        }
         Ok(())
     }
 }

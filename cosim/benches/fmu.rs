@@ -15,7 +15,8 @@ use std::path::Path;
 const H: f64 = 1e-3;
 
 fn pair() -> Pair {
-    Pair::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/fmu")).expect("run `cargo xtask fmus` first")
+    Pair::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/fmu"))
+        .expect("run `cargo xtask fmus` first")
 }
 
 fn benches(c: &mut Criterion) {
@@ -47,7 +48,8 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             n += 1;
             let wiggle = 1e-4 * ((n % 7) as f64);
-            k.set_real(&m_vr, &[0.3 + wiggle, 0.5, wiggle, 0.0]).unwrap();
+            k.set_real(&m_vr, &[0.3 + wiggle, 0.5, wiggle, 0.0])
+                .unwrap();
             k.get_real(&o_vr, &mut u).unwrap();
             k.do_step(tc, H).unwrap();
             tc += H;
@@ -63,26 +65,37 @@ fn benches(c: &mut Criterion) {
     let y_vr = pair.plant.vrs(&heli_cosim::MEASURED).unwrap();
     let mut y = [0.0; 4];
     let mut tl = 0.0;
-    c.bench_function("closed loop: one communication step through both FMUs", |b| {
-        b.iter(|| {
-            p2.get_real(&y_vr, &mut y).unwrap();
-            k2.set_real(&m_vr, &y).unwrap();
-            k2.get_real(&o_vr, &mut u).unwrap();
-            p2.set_real(&u_vr, &u).unwrap();
-            k2.do_step(tl, H).unwrap();
-            p2.do_step(tl, H).unwrap();
-            tl += H;
-        })
-    });
+    c.bench_function(
+        "closed loop: one communication step through both FMUs",
+        |b| {
+            b.iter(|| {
+                p2.get_real(&y_vr, &mut y).unwrap();
+                k2.set_real(&m_vr, &y).unwrap();
+                k2.get_real(&o_vr, &mut u).unwrap();
+                p2.set_real(&u_vr, &u).unwrap();
+                k2.do_step(tl, H).unwrap();
+                p2.do_step(tl, H).unwrap();
+                tl += H;
+            })
+        },
+    );
 
     // The same arithmetic without FMI.
     let params = PlantParams::NOMINAL;
-    let dist = SineDisturbance { amp: Vec2::zeros(), omega: 2.5 };
+    let dist = SineDisturbance {
+        amp: Vec2::zeros(),
+        omega: 2.5,
+    };
     let mut s = PlantState::default();
     let mut td = 0.0;
     c.bench_function("model: one RK4 step of eq. (1) (no FMI)", |b| {
         b.iter(|| {
-            let inputs = StepInputs { params: &params, u: hover, d_ext: Vec2::zeros(), d_int: &dist };
+            let inputs = StepInputs {
+                params: &params,
+                u: hover,
+                d_ext: Vec2::zeros(),
+                d_int: &dist,
+            };
             s = advance(Method::Rk4, &inputs, td, black_box(&s), H, H);
             td += H;
         })
@@ -90,12 +103,24 @@ fn benches(c: &mut Criterion) {
     let cfg = ControllerConfig::paper();
     let mut est = Estimates::nominal(&cfg.p_nom);
     let det_min = 1e-3 * est.g.determinant().abs();
-    let reference = Reference { kind: RefKind::MinimumJerk, target: Vec2::new(0.3, 0.5), start: 0.0, duration: 1.0, sine_amp: Vec2::zeros(), sine_omega: 1.0 };
+    let reference = Reference {
+        kind: RefKind::MinimumJerk,
+        target: Vec2::new(0.3, 0.5),
+        start: 0.0,
+        duration: 1.0,
+        sine_amp: Vec2::zeros(),
+        sine_omega: 1.0,
+    };
     let mut tk = 0.0;
     c.bench_function("model: SRASMC output + adaptation (no FMI)", |b| {
         b.iter(|| {
-            let m = Measurement { x: Vec2::new(0.3, 0.5), dx: Vec2::new(1e-3, 0.0) };
-            let out = cfg.output(&est, black_box(&m), &reference.at(tk % 2.0)).unwrap();
+            let m = Measurement {
+                x: Vec2::new(0.3, 0.5),
+                dx: Vec2::new(1e-3, 0.0),
+            };
+            let out = cfg
+                .output(&est, black_box(&m), &reference.at(tk % 2.0))
+                .unwrap();
             cfg.adapt(&mut est, &out, H, det_min);
             tk += H;
             black_box(out.u);

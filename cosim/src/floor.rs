@@ -30,7 +30,10 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
         };
         *slot *= f;
     }
-    let mut dist = SineDisturbance { amp: Vec2::zeros(), omega: 2.5 };
+    let mut dist = SineDisturbance {
+        amp: Vec2::zeros(),
+        omega: 2.5,
+    };
     for (k, v) in &spec.plant {
         let x = num(v).ok_or(format!("floor: plant.{k} is not a number"))?;
         match k.as_str() {
@@ -64,7 +67,13 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
                     other => return Err(format!("floor: reference {other}")),
                 }
             }
-            ("g_law", Value::String(s)) => cfg.g_law = if s == "transposed" { GLaw::Transposed } else { GLaw::AsPrinted },
+            ("g_law", Value::String(s)) => {
+                cfg.g_law = if s == "transposed" {
+                    GLaw::Transposed
+                } else {
+                    GLaw::AsPrinted
+                }
+            }
             ("freeze_when_saturated", Value::Boolean(b)) => cfg.freeze_when_saturated = *b,
             ("theta_target", v) => reference.target[0] = num(v).ok_or("theta_target")?,
             ("psi_target", v) => reference.target[1] = num(v).ok_or("psi_target")?,
@@ -73,7 +82,15 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
             (other, _) => return Err(format!("floor: controller.{other} not supported")),
         }
     }
-    Ok(Setup { plant: p, disturbance: dist, v_max_plant: 24.0, method: Method::Rk4, h_max: 1e-3, controller: cfg, reference })
+    Ok(Setup {
+        plant: p,
+        disturbance: dist,
+        v_max_plant: 24.0,
+        method: Method::Rk4,
+        h_max: 1e-3,
+        controller: cfg,
+        reference,
+    })
 }
 
 /// Run and keep every sample (the same work a recording master does).

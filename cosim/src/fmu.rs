@@ -31,8 +31,14 @@ fn read_description(path: &Path) -> Result<ModelDescription, String> {
 impl Fmu {
     pub fn load(path: &Path) -> Result<Self, String> {
         let md = read_description(path)?;
-        let import: Fmi2Import = fmi::import::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(Self { path: path.to_owned(), id: md.model_identifier.clone(), md, import })
+        let import: Fmi2Import =
+            fmi::import::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Self {
+            path: path.to_owned(),
+            id: md.model_identifier.clone(),
+            md,
+            import,
+        })
     }
 
     pub fn vr(&self, name: &str) -> Result<u32, String> {
@@ -49,13 +55,25 @@ impl Fmu {
     }
 
     pub fn start(&self, name: &str) -> Result<f64, String> {
-        let v = self.md.variables.iter().find(|v| v.name == name).ok_or_else(|| format!("{} has no variable {name:?}", self.id))?;
+        let v = self
+            .md
+            .variables
+            .iter()
+            .find(|v| v.name == name)
+            .ok_or_else(|| format!("{} has no variable {name:?}", self.id))?;
         fmi2_md::start_f64(v)?.ok_or_else(|| format!("{}.{name} has no start value", self.id))
     }
 
     pub fn instantiate(&self, name: &str) -> Result<Slave<'_>, String> {
-        let inst = self.import.instantiate_cs(name, false, false).map_err(|e| format!("{}: fmi2Instantiate: {e}", self.id))?;
-        Ok(Slave { fmu: self, inst, time: 0.0 })
+        let inst = self
+            .import
+            .instantiate_cs(name, false, false)
+            .map_err(|e| format!("{}: fmi2Instantiate: {e}", self.id))?;
+        Ok(Slave {
+            fmu: self,
+            inst,
+            time: 0.0,
+        })
     }
 }
 
@@ -68,13 +86,25 @@ pub struct Slave<'a> {
 
 macro_rules! check {
     ($self:ident, $call:literal, $e:expr) => {
-        $e.map(|_| ()).map_err(|e| format!("{} ({}): {} failed at t = {}: {e:?}", $self.fmu.id, $self.inst.name(), $call, $self.time))
+        $e.map(|_| ()).map_err(|e| {
+            format!(
+                "{} ({}): {} failed at t = {}: {e:?}",
+                $self.fmu.id,
+                $self.inst.name(),
+                $call,
+                $self.time
+            )
+        })
     };
 }
 
 impl Slave<'_> {
     pub fn setup(&mut self, stop: f64) -> Result<(), String> {
-        check!(self, "fmi2SetupExperiment", self.inst.setup_experiment(None, 0.0, Some(stop)))
+        check!(
+            self,
+            "fmi2SetupExperiment",
+            self.inst.setup_experiment(None, 0.0, Some(stop))
+        )
     }
 
     /// Set up without a stop time and initialize with start values (benchmarks step forever).
@@ -85,11 +115,19 @@ impl Slave<'_> {
     }
 
     pub fn enter_init(&mut self) -> Result<(), String> {
-        check!(self, "fmi2EnterInitializationMode", Common::enter_initialization_mode(&mut self.inst))
+        check!(
+            self,
+            "fmi2EnterInitializationMode",
+            Common::enter_initialization_mode(&mut self.inst)
+        )
     }
 
     pub fn exit_init(&mut self) -> Result<(), String> {
-        check!(self, "fmi2ExitInitializationMode", Common::exit_initialization_mode(&mut self.inst))
+        check!(
+            self,
+            "fmi2ExitInitializationMode",
+            Common::exit_initialization_mode(&mut self.inst)
+        )
     }
 
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
@@ -117,18 +155,38 @@ impl Slave<'_> {
     /// Enumerations, booleans for Booleans.
     pub fn set_named(&mut self, values: &BTreeMap<String, Value>) -> Result<(), String> {
         for (name, value) in values {
-            let v = self.fmu.md.variables.iter().find(|v| &v.name == name).ok_or_else(|| format!("{} has no variable {name:?}", self.fmu.id))?;
-            let bad = || format!("{}.{name}: value {value} does not fit a {:?}", self.fmu.id, v.kind);
+            let v = self
+                .fmu
+                .md
+                .variables
+                .iter()
+                .find(|v| &v.name == name)
+                .ok_or_else(|| format!("{} has no variable {name:?}", self.fmu.id))?;
+            let bad = || {
+                format!(
+                    "{}.{name}: value {value} does not fit a {:?}",
+                    self.fmu.id, v.kind
+                )
+            };
             match v.kind {
                 Kind::Real => {
-                    let x = value.as_float().or_else(|| value.as_integer().map(|i| i as f64)).ok_or_else(bad)?;
+                    let x = value
+                        .as_float()
+                        .or_else(|| value.as_integer().map(|i| i as f64))
+                        .ok_or_else(bad)?;
                     self.set_real(&[v.vr], &[x])?;
                 }
                 Kind::Integer | Kind::Enumeration => {
                     let x = match value {
                         Value::Integer(i) => i32::try_from(*i).map_err(|_| bad())?,
                         Value::String(s) => {
-                            let ty = self.fmu.md.types.iter().find(|t| Some(&t.name) == v.declared_type.as_ref()).ok_or_else(bad)?;
+                            let ty = self
+                                .fmu
+                                .md
+                                .types
+                                .iter()
+                                .find(|t| Some(&t.name) == v.declared_type.as_ref())
+                                .ok_or_else(bad)?;
                             let item = ty.items.iter().find(|i| &i.name == s).ok_or_else(bad)?;
                             i32::try_from(item.value).map_err(|_| bad())?
                         }
@@ -138,7 +196,11 @@ impl Slave<'_> {
                 }
                 Kind::Boolean => {
                     let b = value.as_bool().ok_or_else(bad)?;
-                    check!(self, "fmi2SetBoolean", self.inst.set_boolean(&[v.vr], &[i32::from(b)]))?;
+                    check!(
+                        self,
+                        "fmi2SetBoolean",
+                        self.inst.set_boolean(&[v.vr], &[i32::from(b)])
+                    )?;
                 }
             }
         }

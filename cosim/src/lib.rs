@@ -15,10 +15,24 @@ use std::path::Path;
 use toml::Value;
 
 pub const MEASURED: [&str; 4] = ["theta", "psi", "dtheta", "dpsi"];
-pub const CONTROLLER_OUT: [&str; 8] = ["Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d"];
+pub const CONTROLLER_OUT: [&str; 8] = [
+    "Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d",
+];
 pub const ESTIMATES: [&str; 14] = [
-    "W_hat_1_1", "W_hat_2_1", "W_hat_3_1", "W_hat_4_1", "W_hat_5_1", "W_hat_1_2", "W_hat_2_2", "W_hat_3_2", "W_hat_4_2",
-    "W_hat_5_2", "g_hat_1_1", "g_hat_2_1", "g_hat_1_2", "g_hat_2_2",
+    "W_hat_1_1",
+    "W_hat_2_1",
+    "W_hat_3_1",
+    "W_hat_4_1",
+    "W_hat_5_1",
+    "W_hat_1_2",
+    "W_hat_2_2",
+    "W_hat_3_2",
+    "W_hat_4_2",
+    "W_hat_5_2",
+    "g_hat_1_1",
+    "g_hat_2_1",
+    "g_hat_1_2",
+    "g_hat_2_2",
 ];
 
 /// The two imported FMUs.
@@ -29,7 +43,10 @@ pub struct Pair {
 
 impl Pair {
     pub fn load(dir: &Path) -> Result<Self, String> {
-        Ok(Self { plant: Fmu::load(&dir.join("Heli2DofPlant.fmu"))?, controller: Fmu::load(&dir.join("Heli2DofController.fmu"))? })
+        Ok(Self {
+            plant: Fmu::load(&dir.join("Heli2DofPlant.fmu"))?,
+            controller: Fmu::load(&dir.join("Heli2DofController.fmu"))?,
+        })
     }
 }
 
@@ -41,18 +58,27 @@ pub struct Columns {
 
 impl Columns {
     pub fn get(&self, name: &str) -> Option<&[f64]> {
-        self.names.iter().position(|n| n == name).and_then(|i| self.data.get(i)).map(Vec::as_slice)
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .and_then(|i| self.data.get(i))
+            .map(Vec::as_slice)
     }
 
     /// Shortest round-trip decimal for every value: parses back to the same bits.
     pub fn write_csv(&self, path: &Path) -> Result<(), String> {
         let tmp = path.with_extension("csv.tmp");
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(|e| e.to_string())?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(|e| e.to_string())?);
         let rows = self.data.first().map_or(0, Vec::len);
         let io = |e: std::io::Error| e.to_string();
         writeln!(f, "{}", self.names.join(",")).map_err(io)?;
         for r in 0..rows {
-            let line: Vec<String> = self.data.iter().map(|c| format!("{:?}", c.get(r).copied().unwrap_or(f64::NAN))).collect();
+            let line: Vec<String> = self
+                .data
+                .iter()
+                .map(|c| format!("{:?}", c.get(r).copied().unwrap_or(f64::NAN)))
+                .collect();
             writeln!(f, "{}", line.join(",")).map_err(io)?;
         }
         f.flush().map_err(io)?;
@@ -90,7 +116,11 @@ pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
     let y_vr = pair.plant.vrs(&MEASURED)?;
     let u_vr = pair.plant.vrs(&["Vp", "Vy"])?;
     let c_in = pair.controller.vrs(&MEASURED)?;
-    let rec_names: Vec<&str> = CONTROLLER_OUT.iter().chain(ESTIMATES.iter()).copied().collect();
+    let rec_names: Vec<&str> = CONTROLLER_OUT
+        .iter()
+        .chain(ESTIMATES.iter())
+        .copied()
+        .collect();
     let rec_vr = pair.controller.vrs(&rec_names)?;
     let flag_vr = pair.controller.vrs(&["adapting", "saturated"])?;
     let refused_vr = pair.controller.vrs(&["refused_updates"])?;
@@ -102,8 +132,22 @@ pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
     let mut flags = [0i32; 2];
     let mut refused = [0i32; 1];
     let mut d = [0.0; 2];
-    let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    let mut push = |name: &'static str, v: f64| cols.entry(name).or_insert_with(|| Vec::with_capacity(n)).push(v);
+    // Recorded in the order below, one column per value read.
+    let recorded: Vec<&str> = ["time"]
+        .into_iter()
+        .chain(MEASURED)
+        .chain(rec_names.iter().copied())
+        .chain([
+            "adapting",
+            "saturated",
+            "refused_updates",
+            "d_theta",
+            "d_psi",
+        ])
+        .collect();
+    // Row-major while running (one contiguous append per point), columns at the end.
+    let width = recorded.len();
+    let mut rows: Vec<f64> = Vec::with_capacity(n * width);
     for k in 0..n {
         let tk = t.get(k).copied().unwrap_or_default();
         plant.time = tk;
@@ -115,31 +159,53 @@ pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
         ctrl.get_boolean(&flag_vr, &mut flags)?;
         ctrl.get_integer(&refused_vr, &mut refused)?;
         plant.get_real(&d_vr, &mut d)?;
-        push("time", tk);
-        for (name, v) in MEASURED.iter().zip(y) {
-            push(name, v);
-        }
-        for (name, v) in CONTROLLER_OUT.iter().chain(ESTIMATES.iter()).zip(&rec) {
-            push(name, *v);
-        }
-        push("adapting", f64::from(flags[0]));
-        push("saturated", f64::from(flags[1]));
-        push("refused_updates", f64::from(refused[0]));
-        push("d_theta", d[0]);
-        push("d_psi", d[1]);
+        rows.push(tk);
+        rows.extend_from_slice(&y);
+        rows.extend_from_slice(&rec);
+        rows.extend_from_slice(&[
+            f64::from(flags[0]),
+            f64::from(flags[1]),
+            f64::from(refused[0]),
+        ]);
+        rows.extend_from_slice(&d);
         if let Some(&next) = t.get(k + 1) {
             let h = next - tk;
             ctrl.do_step(tk, h)?;
             plant.do_step(tk, h)?;
         }
     }
+    let column = |i: usize| -> Vec<f64> { rows.iter().skip(i).step_by(width).copied().collect() };
     let mut names: Vec<&str> = vec!["time"];
     names.extend(MEASURED);
-    names.extend(["theta_d", "psi_d", "e_theta", "e_psi", "Vp", "Vy", "s_theta", "s_psi", "d_theta", "d_psi", "saturated"]);
+    names.extend([
+        "theta_d",
+        "psi_d",
+        "e_theta",
+        "e_psi",
+        "Vp",
+        "Vy",
+        "s_theta",
+        "s_psi",
+        "d_theta",
+        "d_psi",
+        "saturated",
+    ]);
     if spec.law == "srasmc" {
         names.extend(ESTIMATES);
         names.extend(["adapting", "refused_updates"]);
     }
-    let data = names.iter().map(|n| cols.remove(n).unwrap_or_default()).collect();
-    Ok(Columns { names: names.into_iter().map(str::to_owned).collect(), data })
+    let data = names
+        .iter()
+        .map(|n| {
+            recorded
+                .iter()
+                .position(|r| r == n)
+                .map(column)
+                .unwrap_or_default()
+        })
+        .collect();
+    Ok(Columns {
+        names: names.into_iter().map(str::to_owned).collect(),
+        data,
+    })
 }

@@ -67,9 +67,14 @@ fn main() -> ExitCode {
 }
 
 fn real_main(cli: Cli) -> Result<(), String> {
-    let text = std::fs::read_to_string(&cli.scenario_file).map_err(|e| format!("{}: {e}", cli.scenario_file.display()))?;
+    let text = std::fs::read_to_string(&cli.scenario_file)
+        .map_err(|e| format!("{}: {e}", cli.scenario_file.display()))?;
     match cli.cmd {
-        Cmd::Run { out, scenarios, laws } => {
+        Cmd::Run {
+            out,
+            scenarios,
+            laws,
+        } => {
             let specs = scenario::runs(&text, scenarios.as_deref(), laws.as_deref())?;
             let pair = Pair::load(&cli.fmu_dir)?;
             std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
@@ -107,8 +112,14 @@ fn real_main(cli: Cli) -> Result<(), String> {
             p.inst_setup_unbounded();
             let mut c = pair.controller.instantiate("profile")?;
             c.inst_setup_unbounded();
-            let (u_vr, y_vr) = (pair.plant.vrs(&["Vp", "Vy"])?, pair.plant.vrs(&heli_cosim::MEASURED)?);
-            let (m_vr, o_vr) = (pair.controller.vrs(&heli_cosim::MEASURED)?, pair.controller.vrs(&["Vp", "Vy"])?);
+            let (u_vr, y_vr) = (
+                pair.plant.vrs(&["Vp", "Vy"])?,
+                pair.plant.vrs(&heli_cosim::MEASURED)?,
+            );
+            let (m_vr, o_vr) = (
+                pair.controller.vrs(&heli_cosim::MEASURED)?,
+                pair.controller.vrs(&["Vp", "Vy"])?,
+            );
             let (mut y, mut u) = ([0.0; 4], [0.0; 2]);
             for k in 0..steps {
                 let t = k as f64 * 1e-3;
@@ -151,19 +162,29 @@ fn accuracy(cli: &Cli, text: &str, reps: usize) -> Result<(), String> {
             vals.insert("h_max".into(), toml::Value::Float(h_max));
             p.set_named(&vals)?;
             p.exit_init()?;
-            let (u_vr, y_vr) = (pair.plant.vrs(&["Vp", "Vy"])?, pair.plant.vrs(&heli_cosim::MEASURED)?);
+            let (u_vr, y_vr) = (
+                pair.plant.vrs(&["Vp", "Vy"])?,
+                pair.plant.vrs(&heli_cosim::MEASURED)?,
+            );
             let mut rec = Vec::with_capacity(t.len());
             let mut y = [0.0; 4];
             let t0 = Instant::now();
             for k in 0..t.len() {
-                p.set_real(&u_vr, &[vp.get(k).copied().unwrap_or(0.0), vy.get(k).copied().unwrap_or(0.0)])?;
+                p.set_real(
+                    &u_vr,
+                    &[
+                        vp.get(k).copied().unwrap_or(0.0),
+                        vy.get(k).copied().unwrap_or(0.0),
+                    ],
+                )?;
                 p.get_real(&y_vr, &mut y)?;
                 rec.push(y);
                 if let (Some(a), Some(b)) = (t.get(k), t.get(k + 1)) {
                     p.do_step(*a, b - a)?;
                 }
             }
-            times.push(t0.elapsed().as_secs_f64() * 1e9 / (t.len().saturating_sub(1).max(1)) as f64);
+            times
+                .push(t0.elapsed().as_secs_f64() * 1e9 / (t.len().saturating_sub(1).max(1)) as f64);
             states = rec;
         }
         Ok((states, median(times)))
@@ -171,16 +192,28 @@ fn accuracy(cli: &Cli, text: &str, reps: usize) -> Result<(), String> {
     let (reference, _) = run(3, 1e-3 / 64.0)?;
     let (finer, _) = run(3, 1e-3 / 128.0)?;
     let err = |a: &[[f64; 4]], b: &[[f64; 4]]| {
-        a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
+            .fold(0.0, f64::max)
     };
-    println!("reference RK4 h_max = {:e} s; its own change at half that step: {:.2e}", 1e-3 / 64.0, err(&reference, &finer));
-    println!("| integrator | h_max [s] | substeps per 1 ms | max state error [rad, rad/s] | ns per SetReal+GetReal+DoStep |");
+    println!(
+        "reference RK4 h_max = {:e} s; its own change at half that step: {:.2e}",
+        1e-3 / 64.0,
+        err(&reference, &finer)
+    );
+    println!(
+        "| integrator | h_max [s] | substeps per 1 ms | max state error [rad, rad/s] | ns per SetReal+GetReal+DoStep |"
+    );
     println!("|---|---|---|---|---|");
     for (name, m) in [("euler", 1), ("heun", 2), ("rk4", 3)] {
         for div in [1.0, 2.0, 4.0, 16.0] {
             let h = 1e-3 / div;
             let (s, ns) = run(m, h)?;
-            println!("| {name} | {h:.3e} | {div} | {:.2e} | {ns:.0} |", err(&s, &reference));
+            println!(
+                "| {name} | {h:.3e} | {div} | {:.2e} | {ns:.0} |",
+                err(&s, &reference)
+            );
         }
     }
     Ok(())

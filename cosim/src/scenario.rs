@@ -33,7 +33,10 @@ fn merge(base: &mut Table, over: &Table) {
 }
 
 fn table(t: &Table, key: &str) -> Table {
-    t.get(key).and_then(Value::as_table).cloned().unwrap_or_default()
+    t.get(key)
+        .and_then(Value::as_table)
+        .cloned()
+        .unwrap_or_default()
 }
 
 fn number(v: &Value) -> Option<f64> {
@@ -41,7 +44,11 @@ fn number(v: &Value) -> Option<f64> {
 }
 
 /// The paper's main runs (no variants) for the chosen scenarios and laws.
-pub fn runs(text: &str, scenarios: Option<&[String]>, laws: Option<&[String]>) -> Result<Vec<RunSpec>, String> {
+pub fn runs(
+    text: &str,
+    scenarios: Option<&[String]>,
+    laws: Option<&[String]>,
+) -> Result<Vec<RunSpec>, String> {
     let data: Table = text.parse().map_err(|e| format!("scenario file: {e}"))?;
     let defaults = table(&data, "defaults");
     let all = table(&data, "scenario");
@@ -51,13 +58,20 @@ pub fn runs(text: &str, scenarios: Option<&[String]>, laws: Option<&[String]>) -
     };
     let mut out = Vec::new();
     for name in names {
-        let own = all.get(&name).and_then(Value::as_table).ok_or_else(|| format!("unknown scenario {name}"))?;
+        let own = all
+            .get(&name)
+            .and_then(Value::as_table)
+            .ok_or_else(|| format!("unknown scenario {name}"))?;
         let mut merged = defaults.clone();
         merge(&mut merged, own);
         let default_laws: Vec<String> = merged
             .get("laws")
             .and_then(Value::as_array)
-            .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_owned)).collect())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|v| v.as_str().map(str::to_owned))
+                    .collect()
+            })
             .unwrap_or_else(|| vec!["srasmc".into(), "smc".into()]);
         for law in laws.map(<[String]>::to_vec).unwrap_or(default_laws) {
             out.push(RunSpec {
@@ -68,7 +82,11 @@ pub fn runs(text: &str, scenarios: Option<&[String]>, laws: Option<&[String]>) -
                 plant: table(&merged, "plant").into_iter().collect(),
                 plant_scale: table(&merged, "plant_scale")
                     .into_iter()
-                    .map(|(k, v)| number(&v).map(|x| (k.clone(), x)).ok_or(format!("plant_scale.{k} is not a number")))
+                    .map(|(k, v)| {
+                        number(&v)
+                            .map(|x| (k.clone(), x))
+                            .ok_or(format!("plant_scale.{k} is not a number"))
+                    })
                     .collect::<Result<_, _>>()?,
                 controller: table(&merged, "controller").into_iter().collect(),
             });

@@ -62,7 +62,10 @@ pub struct Core<M: FmuModel> {
     pub stop_time: Option<f64>,
     pub values: Values,
     pub model: M,
+    /// Calculated values are stale (an input or parameter was set, or a step was taken).
     pub dirty: bool,
+    /// A parameter was set since the model last refreshed what it derives from parameters.
+    pub params_dirty: bool,
 }
 
 impl<M: FmuModel> Core<M> {
@@ -75,6 +78,7 @@ impl<M: FmuModel> Core<M> {
             values: Values::from_start(M::VARIABLES),
             model: M::new(),
             dirty: true,
+            params_dirty: true,
         }
     }
 }
@@ -90,6 +94,8 @@ pub struct Instance<M: FmuModel> {
     pub core: Core<M>,
     saved: BTreeMap<usize, Core<M>>,
     next_handle: usize,
+    /// Messages of the current call, reused so that a call with nothing to say allocates nothing.
+    pending: Log,
 }
 
 /// FNV-1a of the GUID: differs per FMU, so a plant instance handed to the controller's
@@ -146,6 +152,7 @@ impl<M: FmuModel> Instance<M> {
             core: Core::fresh(),
             saved: BTreeMap::new(),
             next_handle: 1,
+            pending: Log::default(),
         }
     }
 
@@ -194,13 +201,29 @@ impl<M: FmuModel> Instance<M> {
         }
     }
 
-    pub fn flush(&self, log: Log) {
+    /// Forward what the model said during this call.
+    #[inline]
+    fn flush(&mut self) {
+        if self.pending.is_empty() {
+            return;
+        }
+        let log = std::mem::take(&mut self.pending);
         for w in &log.warnings {
             self.log(Status::Warning, CAT_WARNING, w);
         }
         for e in &log.events {
             self.log(Status::Ok, CAT_EVENTS, e);
         }
+    }
+
+    /// Let the model refresh its parameter-derived values if a parameter changed.
+    fn refresh_parameters(&mut self) -> Res {
+        if self.core.params_dirty {
+            let c = &mut self.core;
+            c.model.update_parameters(&c.values).map_err(Fail::failed)?;
+            c.params_dirty = false;
+        }
+        Ok(())
     }
 
     pub fn check_state(&self, fname: &str, mask: u32) -> Res {
@@ -265,28 +288,33 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
+    #[inline]
     fn calculate_if_dirty(&mut self) -> Res {
         if !self.core.dirty {
             return Ok(());
         }
-        let mut log = Log::default();
         let initializing = self.core.state == State::InitializationMode;
+        if !initializing {
+            self.refresh_parameters()?;
+        }
         let c = &mut self.core;
         let r = c
             .model
-            .calculate(&mut c.values, c.time, initializing, &mut log);
-        self.flush(log);
+            .calculate(&mut c.values, c.time, initializing, &mut self.pending);
+        self.flush();
         r.map_err(Fail::failed)?;
         self.core.dirty = false;
         Ok(())
     }
 
     pub fn exit_initialization(&mut self) -> Res {
-        let mut log = Log::default();
         let c = &mut self.core;
-        let r = c.model.initialize(&mut c.values, c.start_time, &mut log);
-        self.flush(log);
+        let r = c
+            .model
+            .initialize(&mut c.values, c.start_time, &mut self.pending);
+        self.flush();
         r.map_err(Fail::failed)?;
+        self.core.params_dirty = true;
         self.core.state = State::StepComplete;
         self.core.dirty = true;
         self.calculate_if_dirty()
@@ -304,6 +332,7 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
+    #[inline]
     fn var(vr: u32, want: VarType) -> Res<&'static VarInfo> {
         let v = M::VARIABLES
             .get(vr as usize)
@@ -378,50 +407,78 @@ impl<M: FmuModel> Instance<M> {
     }
 
     /// All values are checked before any is written: a rejected call changes nothing.
+    /// The variable behind `vr` if it has type `want` and may be set now.
+    #[inline]
+    fn settable_var(&self, vr: u32, want: VarType) -> Res<&'static VarInfo> {
+        let v = Self::var(vr, want)?;
+        self.check_settable(v)?;
+        Ok(v)
+    }
+
+    /// All values are checked before any is written: a rejected call changes nothing.
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Res {
+        let mut params = false;
         for (vr, x) in vrs.iter().zip(vals) {
-            let v = Self::var(*vr, VarType::Real)?;
-            self.check_settable(v)?;
-            if !x.is_finite() {
-                return Err(Fail::refuse(format!(
-                    "{} = {x} rejected: not a finite number",
-                    v.name
-                )));
+            let v = self.settable_var(*vr, VarType::Real)?;
+            if !(x.is_finite() && *x >= v.min && *x <= v.max) {
+                return Err(Self::bad_real(v, *x));
             }
-            Self::check_range(v, *x)?;
-            M::check_real(*vr, *x)
-                .map_err(|e| Fail::refuse(format!("{} = {x} rejected: {e}", v.name)))?;
+            if v.causality == Causality::Parameter {
+                params = true;
+                M::check_real(*vr, *x)
+                    .map_err(|e| Fail::refuse(format!("{} = {x} rejected: {e}", v.name)))?;
+            }
         }
         for (vr, x) in vrs.iter().zip(vals) {
             self.core.values.set_r(*vr, *x);
         }
-        self.core.dirty |= !vrs.is_empty();
+        self.mark_set(!vrs.is_empty(), params);
         Ok(())
     }
 
+    #[cold]
+    fn bad_real(v: &VarInfo, x: f64) -> Fail {
+        if x.is_finite() {
+            Fail::refuse(format!(
+                "{} = {x} is outside [{}, {}]",
+                v.name, v.min, v.max
+            ))
+        } else {
+            Fail::refuse(format!("{} = {x} rejected: not a finite number", v.name))
+        }
+    }
+
     pub fn set_integer(&mut self, vrs: &[u32], vals: &[i32]) -> Res {
+        let mut params = false;
         for (vr, x) in vrs.iter().zip(vals) {
-            let v = Self::var(*vr, VarType::Integer)?;
-            self.check_settable(v)?;
+            let v = self.settable_var(*vr, VarType::Integer)?;
             Self::check_range(v, f64::from(*x))?;
+            params |= v.causality == Causality::Parameter;
         }
         for (vr, x) in vrs.iter().zip(vals) {
             self.core.values.set_i(*vr, *x);
         }
-        self.core.dirty |= !vrs.is_empty();
+        self.mark_set(!vrs.is_empty(), params);
         Ok(())
     }
 
     pub fn set_boolean(&mut self, vrs: &[u32], vals: &[i32]) -> Res {
+        let mut params = false;
         for vr in vrs {
-            let v = Self::var(*vr, VarType::Boolean)?;
-            self.check_settable(v)?;
+            let v = self.settable_var(*vr, VarType::Boolean)?;
+            params |= v.causality == Causality::Parameter;
         }
         for (vr, x) in vrs.iter().zip(vals) {
             self.core.values.set_b(*vr, *x != 0);
         }
-        self.core.dirty |= !vrs.is_empty();
+        self.mark_set(!vrs.is_empty(), params);
         Ok(())
+    }
+
+    #[inline]
+    fn mark_set(&mut self, any: bool, params: bool) {
+        self.core.dirty |= any;
+        self.core.params_dirty |= params;
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Res {
@@ -446,10 +503,10 @@ impl<M: FmuModel> Instance<M> {
             )));
         }
         self.calculate_if_dirty()?;
-        let mut log = Log::default();
+        self.refresh_parameters()?;
         let c = &mut self.core;
-        let r = c.model.do_step(&mut c.values, t, h, &mut log);
-        self.flush(log);
+        let r = c.model.do_step(&mut c.values, t, h, &mut self.pending);
+        self.flush();
         r.map_err(|e| Fail::failed(format!("step from t = {t} by {h} failed: {e}")))?;
         self.core.time = t + h;
         self.core.dirty = true;

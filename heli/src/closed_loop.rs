@@ -47,14 +47,25 @@ pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<(
     // the next grid point in the last bit); the controller's reference is evaluated on it.
     let mut fmu_time = grid.first().copied().unwrap_or(0.0);
     for (k, &t) in grid.iter().enumerate() {
-        let m = Measurement { x: state.x, dx: state.dx };
-        let out = s.controller.output(&est, &m, &s.reference.at(fmu_time)).ok()?;
+        let m = Measurement {
+            x: state.x,
+            dx: state.dx,
+        };
+        let out = s
+            .controller
+            .output(&est, &m, &s.reference.at(fmu_time))
+            .ok()?;
         record(&Sample { state, out });
         let Some(&next) = grid.get(k + 1) else { break };
         let h = next - t;
         s.controller.adapt(&mut est, &out, h, det_min);
         let (u, _) = crate::plant::saturate(&out.u, s.v_max_plant);
-        let inputs = StepInputs { params: &s.plant, u, d_ext: Vec2::zeros(), d_int: &s.disturbance };
+        let inputs = StepInputs {
+            params: &s.plant,
+            u,
+            d_ext: Vec2::zeros(),
+            d_int: &s.disturbance,
+        };
         state = advance(s.method, &inputs, t, &state, h, s.h_max);
         fmu_time = t + h;
     }

@@ -21,6 +21,10 @@ pub struct SineDisturbance {
 
 impl SineDisturbance {
     pub fn at(&self, t: f64) -> Vec2 {
+        if self.amp == Vec2::zeros() {
+            // The common case (no disturbance): no trigonometry in the integrator's inner loop.
+            return Vec2::zeros();
+        }
         self.amp * (self.omega * t).sin()
     }
 }
@@ -37,11 +41,15 @@ pub struct StepInputs<'a> {
 }
 
 impl StepInputs<'_> {
-    fn derivative(&self, t: f64, s: &PlantState) -> PlantState {
-        let d = self.d_ext + self.d_int.at(t);
+    /// Total disturbance at `t`.
+    fn d(&self, t: f64) -> Vec2 {
+        self.d_ext + self.d_int.at(t)
+    }
+
+    fn derivative(&self, d: &Vec2, s: &PlantState) -> PlantState {
         PlantState {
             x: s.dx,
-            dx: acceleration(self.params, &s.x, &s.dx, &self.u, &d),
+            dx: acceleration(self.params, &s.x, &s.dx, &self.u, d),
         }
     }
 }
@@ -75,20 +83,22 @@ impl Method {
 
 fn step_once(method: Method, inp: &StepInputs, t: f64, s: &PlantState, h: f64) -> PlantState {
     match method {
-        Method::Euler => axpy(s, h, &inp.derivative(t, s)),
+        Method::Euler => axpy(s, h, &inp.derivative(&inp.d(t), s)),
         Method::Heun => {
-            let k1 = inp.derivative(t, s);
-            let k2 = inp.derivative(t + h, &axpy(s, h, &k1));
+            let k1 = inp.derivative(&inp.d(t), s);
+            let k2 = inp.derivative(&inp.d(t + h), &axpy(s, h, &k1));
             PlantState {
                 x: s.x + (k1.x + k2.x) * (0.5 * h),
                 dx: s.dx + (k1.dx + k2.dx) * (0.5 * h),
             }
         }
         Method::Rk4 => {
-            let k1 = inp.derivative(t, s);
-            let k2 = inp.derivative(t + 0.5 * h, &axpy(s, 0.5 * h, &k1));
-            let k3 = inp.derivative(t + 0.5 * h, &axpy(s, 0.5 * h, &k2));
-            let k4 = inp.derivative(t + h, &axpy(s, h, &k3));
+            // The two middle stages share their time: three disturbance evaluations, not four.
+            let d_mid = inp.d(t + 0.5 * h);
+            let k1 = inp.derivative(&inp.d(t), s);
+            let k2 = inp.derivative(&d_mid, &axpy(s, 0.5 * h, &k1));
+            let k3 = inp.derivative(&d_mid, &axpy(s, 0.5 * h, &k2));
+            let k4 = inp.derivative(&inp.d(t + h), &axpy(s, h, &k3));
             let w = h / 6.0;
             PlantState {
                 x: s.x + (k1.x + (k2.x + k3.x) * 2.0 + k4.x) * w,

@@ -116,8 +116,23 @@ pub fn g0(p: &PlantParams, theta: f64) -> Mat2 {
 }
 
 /// Eq. (1): angular accelerations for the state `(x, dx)`, input `u` and disturbance `d`.
+///
+/// Written as numerator / inertia, the way eq. (1) is printed: one trigonometric evaluation and
+/// two divisions per call (this is the integrator's inner loop). `f0 + g0 u + d` is the same
+/// quantity, checked against this in the tests.
 pub fn acceleration(p: &PlantParams, x: &Vec2, dx: &Vec2, u: &Vec2, d: &Vec2) -> Vec2 {
-    f0(p, x, dx) + g0(p, x[0]) * u + d
+    let (dtheta, dpsi) = (dx[0], dx[1]);
+    let (s, c) = x[0].sin_cos();
+    let ml2 = p.ml2();
+    let pitch = p.kpp * u[0] + p.kpy * u[1]
+        - p.m * p.g * p.l * c
+        - p.dp * dtheta
+        - ml2 * dpsi * dpsi * s * c;
+    let yaw = p.kyp * u[0] + p.kyy * u[1] - p.dy * dpsi + 2.0 * ml2 * dpsi * dtheta * s * c;
+    Vec2::new(
+        pitch / (p.jp + ml2) + d[0],
+        yaw / (p.jy + ml2 * c * c) + d[1],
+    )
 }
 
 /// Regressor `phi(x, dx)` of eq. (5).
@@ -223,14 +238,11 @@ mod tests {
         let ddps = (p.kyp * vp + p.kyy * vy - p.dy * dps
             + 2.0 * ml2 * dps * dth * th.sin() * th.cos())
             / (p.jy + ml2 * th.cos() * th.cos());
-        let a = acceleration(
-            &p,
-            &Vec2::new(th, 0.2),
-            &Vec2::new(dth, dps),
-            &Vec2::new(vp, vy),
-            &Vec2::zeros(),
-        );
+        let (x, dx, u) = (Vec2::new(th, 0.2), Vec2::new(dth, dps), Vec2::new(vp, vy));
+        let a = acceleration(&p, &x, &dx, &u, &Vec2::zeros());
         assert!((a[0] - ddth).abs() < 1e-13 && (a[1] - ddps).abs() < 1e-13);
+        let matrix_form = f0(&p, &x, &dx) + g0(&p, th) * u;
+        assert!((a - matrix_form).norm() < 1e-12);
     }
 
     #[test]

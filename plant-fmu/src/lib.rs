@@ -12,12 +12,22 @@ pub mod md {
 }
 use md::vr;
 
-/// Fixed parameters, read once at initialization (they cannot change afterwards).
+/// Parameters, read at initialization (fixed ones) and whenever a tunable one is set, so that
+/// a step reads no parameter from the value table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Plant {
     params: PlantParams,
     method: Method,
     h_max: f64,
+    v_max: f64,
+    dist: SineDisturbance,
+}
+
+fn disturbance(v: &Values) -> SineDisturbance {
+    SineDisturbance {
+        amp: Vec2::new(v.r(vr::D_AMP_THETA), v.r(vr::D_AMP_PSI)),
+        omega: v.r(vr::D_OMEGA),
+    }
 }
 
 fn params(v: &Values) -> PlantParams {
@@ -57,8 +67,8 @@ fn write_state(v: &mut Values, s: &PlantState) {
     v.set_r(vr::DPSI, s.dx.y);
 }
 
-fn applied_voltages(v: &Values) -> Vec2 {
-    saturate(&Vec2::new(v.r(vr::VP), v.r(vr::VY)), v.r(vr::V_MAX)).0
+fn applied_voltages(v: &Values, v_max: f64) -> Vec2 {
+    saturate(&Vec2::new(v.r(vr::VP), v.r(vr::VY)), v_max).0
 }
 
 impl FmuModel for Plant {
@@ -72,7 +82,15 @@ impl FmuModel for Plant {
             params: PlantParams::NOMINAL,
             method: Method::Rk4,
             h_max: 1e-3,
+            v_max: 24.0,
+            dist: SineDisturbance::default(),
         }
+    }
+
+    fn update_parameters(&mut self, v: &Values) -> Result<(), String> {
+        self.v_max = v.r(vr::V_MAX);
+        self.dist = disturbance(v);
+        Ok(())
     }
 
     fn check_real(r: u32, x: f64) -> Result<(), String> {
@@ -99,6 +117,8 @@ impl FmuModel for Plant {
             params: p,
             method,
             h_max: v.r(vr::H_MAX),
+            v_max: v.r(vr::V_MAX),
+            dist: disturbance(v),
         };
         write_state(v, &s0);
         log.event(format!(
@@ -118,22 +138,23 @@ impl FmuModel for Plant {
         if initializing {
             write_state(v, &initial_state(v));
         }
-        let u = applied_voltages(v);
+        let v_max = if initializing {
+            v.r(vr::V_MAX)
+        } else {
+            self.v_max
+        };
+        let u = applied_voltages(v, v_max);
         v.set_r(vr::VP_APPLIED, u.x);
         v.set_r(vr::VY_APPLIED, u.y);
         Ok(())
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _log: &mut Log) -> Result<(), String> {
-        let dist = SineDisturbance {
-            amp: Vec2::new(v.r(vr::D_AMP_THETA), v.r(vr::D_AMP_PSI)),
-            omega: v.r(vr::D_OMEGA),
-        };
         let inputs = StepInputs {
             params: &self.params,
-            u: applied_voltages(v),
+            u: Vec2::new(v.r(vr::VP_APPLIED), v.r(vr::VY_APPLIED)),
             d_ext: Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)),
-            d_int: &dist,
+            d_int: &self.dist,
         };
         let next = advance(self.method, &inputs, t, &state(v), h, self.h_max);
         if !next.x.iter().chain(next.dx.iter()).all(|x| x.is_finite()) {

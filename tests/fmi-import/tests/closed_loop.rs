@@ -109,8 +109,15 @@ fn via_fmi(varied: bool, disturbed: bool) -> Run {
 fn direct(varied: bool, disturbed: bool) -> Run {
     let amp = if disturbed { 0.75 } else { 0.0 };
     let setup = Setup {
-        plant: if varied { PlantParams::NOMINAL.varied() } else { PlantParams::NOMINAL },
-        disturbance: SineDisturbance { amp: Vec2::new(amp, amp), omega: 2.5 },
+        plant: if varied {
+            PlantParams::NOMINAL.varied()
+        } else {
+            PlantParams::NOMINAL
+        },
+        disturbance: SineDisturbance {
+            amp: Vec2::new(amp, amp),
+            omega: 2.5,
+        },
         v_max_plant: 24.0,
         method: Method::Rk4,
         h_max: 1e-3,
@@ -126,7 +133,11 @@ fn direct(varied: bool, disturbed: bool) -> Run {
     };
     // The master above uses k * H as the communication points.
     let grid: Vec<f64> = (0..N).map(|k| k as f64 * H).collect();
-    let mut run = Run { theta: vec![], psi: vec![], vp: vec![] };
+    let mut run = Run {
+        theta: vec![],
+        psi: vec![],
+        vp: vec![],
+    };
     closed_loop::run(&setup, &grid, |s| {
         run.theta.push(s.state.x[0]);
         run.psi.push(s.state.x[1]);
