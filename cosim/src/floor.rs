@@ -37,8 +37,8 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
     for (k, v) in &spec.plant {
         let x = num(v).ok_or(format!("floor: plant.{k} is not a number"))?;
         match k.as_str() {
-            "d_amp_theta" => dist.amp[0] = x,
-            "d_amp_psi" => dist.amp[1] = x,
+            "d_amp_theta" => dist.amp.x = x,
+            "d_amp_psi" => dist.amp.y = x,
             "d_omega" => dist.omega = x,
             other => return Err(format!("floor: plant.{other} not supported")),
         }
@@ -75,8 +75,8 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
                 }
             }
             ("freeze_when_saturated", Value::Boolean(b)) => cfg.freeze_when_saturated = *b,
-            ("theta_target", v) => reference.target[0] = num(v).ok_or("theta_target")?,
-            ("psi_target", v) => reference.target[1] = num(v).ok_or("psi_target")?,
+            ("theta_target", v) => reference.target.x = num(v).ok_or("theta_target")?,
+            ("psi_target", v) => reference.target.y = num(v).ok_or("psi_target")?,
             ("ref_start", v) => reference.start = num(v).ok_or("ref_start")?,
             ("ref_duration", v) => reference.duration = num(v).ok_or("ref_duration")?,
             (other, _) => return Err(format!("floor: controller.{other} not supported")),

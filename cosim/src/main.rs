@@ -189,31 +189,35 @@ fn accuracy(cli: &Cli, text: &str, reps: usize) -> Result<(), String> {
         }
         Ok((states, median(times)))
     };
-    let (reference, _) = run(3, 1e-3 / 64.0)?;
-    let (finer, _) = run(3, 1e-3 / 128.0)?;
-    let err = |a: &[[f64; 4]], b: &[[f64; 4]]| {
-        a.iter()
-            .zip(b)
-            .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs()))
-            .fold(0.0, f64::max)
+    // Reference: RK4 at 1/16 of the default step (truncation error ~1e-15); finer steps only
+    // add rounding (10 s x 16 x 1000 substeps), shown by the two checks printed first.
+    let (reference, _) = run(3, 1e-3 / 16.0)?;
+    let split = |a: &[[f64; 4]], b: &[[f64; 4]]| {
+        let mut e = (0.0f64, 0.0f64);
+        for (x, y) in a.iter().zip(b) {
+            e.0 = e.0.max((x[0] - y[0]).abs()).max((x[1] - y[1]).abs());
+            e.1 = e.1.max((x[2] - y[2]).abs()).max((x[3] - y[3]).abs());
+        }
+        e
     };
+    for div in [8.0, 64.0] {
+        let (other, _) = run(3, 1e-3 / div)?;
+        let (ea, er) = split(&other, &reference);
+        println!(
+            "reference check: RK4 at h/{div} differs from RK4 at h/16 by {ea:.1e} rad, {er:.1e} rad/s"
+        );
+    }
+    println!();
     println!(
-        "reference RK4 h_max = {:e} s; its own change at half that step: {:.2e}",
-        1e-3 / 64.0,
-        err(&reference, &finer)
+        "| integrator | h_max [s] | substeps per 1 ms | max angle error [rad] | max rate error [rad/s] | ns per SetReal+GetReal+DoStep |"
     );
-    println!(
-        "| integrator | h_max [s] | substeps per 1 ms | max state error [rad, rad/s] | ns per SetReal+GetReal+DoStep |"
-    );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for (name, m) in [("euler", 1), ("heun", 2), ("rk4", 3)] {
-        for div in [1.0, 2.0, 4.0, 16.0] {
+        for div in [1.0, 2.0, 4.0] {
             let h = 1e-3 / div;
             let (s, ns) = run(m, h)?;
-            println!(
-                "| {name} | {h:.3e} | {div} | {:.2e} | {ns:.0} |",
-                err(&s, &reference)
-            );
+            let (ea, er) = split(&s, &reference);
+            println!("| {name} | {h:.2e} | {div} | {ea:.1e} | {er:.1e} | {ns:.0} |");
         }
     }
     Ok(())

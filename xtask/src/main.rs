@@ -6,7 +6,9 @@
 //! - `fmus`: release build of both FMU crates and deterministic packaging into `target/fmu/`.
 //! - `test`: everything CI checks: fmt, clippy, Rust tests, Python tests.
 //! - `scenarios [ARGS]`: the four paper scenarios; ARGS go to `python -m heli2dof.scenarios`.
-//! - `cosim`, `bench`: see BENCHMARKS.md (when present).
+//! - `cosim [ARGS]`: the native runner `heli-cosim` (run / bench / accuracy / profile).
+//! - `bench [--reps N]`: every benchmark of BENCHMARKS.md in one invocation; the tables go to
+//!   stdout and `target/bench/summary.md`.
 #![forbid(unsafe_code)]
 
 use sha2::{Digest, Sha256};
@@ -235,6 +237,7 @@ fn test(args: &[String]) -> Res {
         "warnings",
     ]))?;
     fmus()?;
+    run(cargo().args(["build", "--release", "--quiet", "-p", "heli-cosim"]))?;
     run(cargo().args(["test", "--workspace", "--quiet"]))?;
     // pytest exits 5 when it collected nothing: that is a failure here, never a pass.
     let mut py = python("pytest", args);
@@ -254,6 +257,134 @@ fn scenarios(args: &[String]) -> Res {
     run(&mut python("heli2dof.scenarios", args))
 }
 
+/// Run a command and return its standard output (echoed), failing on a non-zero exit.
+fn output(cmd: &mut Command) -> Res<String> {
+    eprintln!("xtask: running {cmd:?}");
+    let out = cmd
+        .output()
+        .map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    if !out.status.success() {
+        return Err(format!(
+            "{cmd:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    Ok(text)
+}
+
+fn figure(text: &str, key: &str) -> Res<f64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(key).and_then(|v| v.trim().parse().ok()))
+        .ok_or_else(|| format!("no `{key}` in the benchmark output"))
+}
+
+fn cosim_bin() -> PathBuf {
+    root().join("target/release/heli-cosim")
+}
+
+/// Instructions per closed-loop communication step (callgrind: repeatable on a noisy machine),
+/// from two run lengths so that start-up cancels out.
+fn instructions_per_step() -> Res<Option<f64>> {
+    if Command::new("valgrind").arg("--version").output().is_err() {
+        return Ok(None);
+    }
+    let count = |steps: u32| -> Res<f64> {
+        let out = root().join(format!("target/bench/callgrind.{steps}.out"));
+        let o = Command::new("valgrind")
+            .args([
+                "--tool=callgrind",
+                &format!("--callgrind-out-file={}", out.display()),
+            ])
+            .arg(cosim_bin())
+            .args(["profile", "--steps", &steps.to_string()])
+            .current_dir(root())
+            .output()
+            .map_err(|e| e.to_string())?;
+        let err = String::from_utf8_lossy(&o.stderr);
+        err.lines()
+            .find_map(|l| {
+                l.split("I   refs:")
+                    .nth(1)
+                    .map(|v| v.trim().replace(',', ""))
+            })
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| "no instruction count from callgrind".to_owned())
+    };
+    Ok(Some((count(30_000)? - count(10_000)?) / 20_000.0))
+}
+
+fn bench(args: &[String]) -> Res {
+    setup(true)?;
+    fmus()?;
+    run(cargo().args(["build", "--release", "--quiet", "-p", "heli-cosim"]))?;
+    std::fs::create_dir_all(root().join("target/bench")).map_err(|e| e.to_string())?;
+    let reps = args
+        .iter()
+        .position(|a| a == "--reps")
+        .and_then(|i| args.get(i + 1))
+        .map_or("7", String::as_str);
+    let native = output(
+        Command::new(cosim_bin())
+            .args(["bench", "--reps", reps])
+            .current_dir(root()),
+    )?;
+    let py = output(&mut python(
+        "heli2dof.bench",
+        &["--reps".into(), reps.into()],
+    ))?;
+    let accuracy = output(
+        Command::new(cosim_bin())
+            .args(["accuracy", "--reps", "3"])
+            .current_dir(root()),
+    )?;
+    let criterion = output(cargo().args(["bench", "--quiet", "-p", "heli-cosim"]))?;
+    let instr = instructions_per_step()?;
+    let (fmpy, nat, floor) = (
+        figure(&py, "fmpy_suite_ms")?,
+        figure(&native, "native_suite_ms")?,
+        figure(&native, "floor_suite_ms")?,
+    );
+    let mut md = String::new();
+    md.push_str("## Suite: 8 runs (S1-S4 x SRASMC/SMC), 10 s each, h = 1 ms (medians)\n\n");
+    md.push_str("| master | suite [ms] | per communication step [ns] | vs. no-FMI floor |\n|---|---|---|---|\n");
+    for (name, ms) in [
+        ("fmpy master (Python)", fmpy),
+        ("native runner (Rust, fmi crate)", nat),
+        ("heli crate, no FMI (floor)", floor),
+    ] {
+        md.push_str(&format!(
+            "| {name} | {ms:.1} | {:.0} | {:.1}x |\n",
+            ms * 1e6 / 80_000.0,
+            ms / floor
+        ));
+    }
+    md.push_str(&format!(
+        "\nfmpy / native = {:.1}x: about {:.0} % of the fmpy master's time is spent in Python, not in the FMUs.\n",
+        fmpy / nat,
+        100.0 * (1.0 - nat / fmpy)
+    ));
+    if let Some(i) = instr {
+        md.push_str(&format!("\nInstructions per closed-loop step (callgrind, 6 coupling calls, native host): {i:.0}\n"));
+    }
+    md.push_str("\n## Criterion (cargo bench -p heli-cosim)\n\n| benchmark | time [low median high] |\n|---|---|\n");
+    let mut name = String::new();
+    for line in criterion.lines() {
+        if let Some(t) = line.trim().strip_prefix("time:") {
+            md.push_str(&format!("| {name} | {} |\n", t.trim()));
+        } else if !line.trim().is_empty() && !line.starts_with(' ') && !line.starts_with("test ") {
+            name = line.trim().to_owned();
+        }
+    }
+    md.push_str("\n## Plant accuracy per cost (S4 SRASMC voltages replayed open loop, 10 s)\n\n");
+    md.push_str(&accuracy);
+    let path = root().join("target/bench/summary.md");
+    std::fs::write(&path, &md).map_err(|e| e.to_string())?;
+    println!("{md}");
+    eprintln!("xtask: wrote {}", path.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let (cmd, rest) = args
@@ -264,8 +395,16 @@ fn main() -> ExitCode {
         "fmus" => fmus(),
         "test" => test(rest),
         "scenarios" => scenarios(rest),
+        "bench" => bench(rest),
+        "cosim" => setup(false).and_then(|()| fmus()).and_then(|()| {
+            run(cargo()
+                .args(["run", "--release", "--quiet", "-p", "heli-cosim", "--"])
+                .args(rest))
+        }),
         _ => {
-            eprintln!("usage: cargo xtask <setup | fmus | test [PYTEST ARGS] | scenarios [ARGS]>");
+            eprintln!(
+                "usage: cargo xtask <setup | fmus | test [PYTEST ARGS] | scenarios [ARGS] | cosim [ARGS] | bench [--reps N]>"
+            );
             return ExitCode::from(if cmd == "help" { 0 } else { 2 });
         }
     };
