@@ -234,10 +234,14 @@ impl FmuModel for Controller {
         initializing: bool,
         _log: &mut Log,
     ) -> Result<(), String> {
+        // In initialization mode parameters may still change: read them; afterwards use the
+        // cached ones (by reference: they are a few hundred bytes).
+        let fresh;
         let (cfg, source) = if initializing {
-            (config(v)?, reference_source(v)?)
+            fresh = (config(v)?, reference_source(v)?);
+            (&fresh.0, &fresh.1)
         } else {
-            (self.cfg, self.reference)
+            (&self.cfg, &self.reference)
         };
         let mut est = self.est;
         if initializing {
@@ -249,7 +253,7 @@ impl FmuModel for Controller {
             x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
             dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
         };
-        let r = reference_at(&source, v, t);
+        let r = reference_at(source, v, t);
         let out = cfg
             .output(&est, &m, &r)
             .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;

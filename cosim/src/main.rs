@@ -42,6 +42,9 @@ enum Cmd {
     Profile {
         #[arg(long, default_value_t = 100_000)]
         steps: usize,
+        /// Which part: loop (the closed loop), plant (SetReal + DoStep), controller (SetReal 4 + GetReal 2 + DoStep)
+        #[arg(long, default_value = "loop")]
+        only: String,
     },
     /// Plant accuracy per cost: max state error of a 10-s open-loop run with recorded inputs
     Accuracy {
@@ -106,7 +109,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
             println!("floor_suite_ms {:.3}", median(direct));
         }
         Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
-        Cmd::Profile { steps } => {
+        Cmd::Profile { steps, only } => {
             let pair = Pair::load(&cli.fmu_dir)?;
             let mut p = pair.plant.instantiate("profile")?;
             p.inst_setup_unbounded();
@@ -123,6 +126,17 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let (mut y, mut u) = ([0.0; 4], [0.0; 2]);
             for k in 0..steps {
                 let t = k as f64 * 1e-3;
+                if only == "plant" {
+                    p.set_real(&u_vr, &[0.2992, 3.087])?;
+                    p.do_step(t, 1e-3)?;
+                    continue;
+                }
+                if only == "controller" {
+                    c.set_real(&m_vr, &[0.3, 0.5, 0.0, 0.0])?;
+                    c.get_real(&o_vr, &mut u)?;
+                    c.do_step(t, 1e-3)?;
+                    continue;
+                }
                 p.get_real(&y_vr, &mut y)?;
                 c.set_real(&m_vr, &y)?;
                 c.get_real(&o_vr, &mut u)?;

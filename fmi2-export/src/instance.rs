@@ -3,7 +3,7 @@
 use crate::model::{FmuModel, Log};
 use crate::state::State;
 use crate::types::{CallbackFunctions, Status, fmi2ComponentEnvironment};
-use crate::vars::{Causality, Values, VarInfo, VarType, Variability};
+use crate::vars::{Causality, Values, VarInfo, VarType};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ffi::CString;
@@ -123,20 +123,10 @@ fn ty_name(t: VarType) -> &'static str {
     }
 }
 
-/// May `var` be set in `st`? (FMI 2.0 section 4.2.4, the conditions on fmi2SetXXX.)
+/// May `var` be set in `st`?
+#[inline]
 pub fn settable(var: &VarInfo, st: State) -> bool {
-    use State::*;
-    match (var.causality, var.variability) {
-        (_, Variability::Constant) => false,
-        (Causality::Input, _) => matches!(st, Instantiated | InitializationMode | StepComplete),
-        (Causality::Parameter, Variability::Fixed) => {
-            matches!(st, Instantiated | InitializationMode)
-        }
-        (Causality::Parameter, Variability::Tunable) => {
-            matches!(st, Instantiated | InitializationMode | StepComplete)
-        }
-        _ => false,
-    }
+    var.settable_in & st.bit() != 0
 }
 
 impl<M: FmuModel> Instance<M> {
@@ -202,11 +192,15 @@ impl<M: FmuModel> Instance<M> {
     }
 
     /// Forward what the model said during this call.
-    #[inline]
+    #[inline(always)]
     fn flush(&mut self) {
-        if self.pending.is_empty() {
-            return;
+        if !self.pending.is_empty() {
+            self.flush_pending();
         }
+    }
+
+    #[cold]
+    fn flush_pending(&mut self) {
         let log = std::mem::take(&mut self.pending);
         for w in &log.warnings {
             self.log(Status::Warning, CAT_WARNING, w);
@@ -226,16 +220,22 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
+    #[inline(always)]
     pub fn check_state(&self, fname: &str, mask: u32) -> Res {
         if mask & self.core.state.bit() != 0 {
             Ok(())
         } else {
-            Err(Fail::refuse(format!(
-                "{fname} is not allowed in state {:?} (allowed in: {})",
-                self.core.state,
-                State::names(mask)
-            )))
+            Err(self.wrong_state(fname, mask))
         }
+    }
+
+    #[cold]
+    fn wrong_state(&self, fname: &str, mask: u32) -> Fail {
+        Fail::refuse(format!(
+            "{fname} is not allowed in state {:?} (allowed in: {})",
+            self.core.state,
+            State::names(mask)
+        ))
     }
 
     pub fn set_debug_logging(&mut self, on: bool, categories: &[String]) -> Res {
@@ -332,31 +332,42 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
-    #[inline]
+    #[inline(always)]
     fn var(vr: u32, want: VarType) -> Res<&'static VarInfo> {
-        let v = M::VARIABLES
-            .get(vr as usize)
-            .ok_or_else(|| Fail::refuse(format!("unknown value reference {vr}")))?;
-        if v.ty != want {
-            return Err(Fail::refuse(format!(
+        match M::VARIABLES.get(vr as usize) {
+            Some(v) if v.ty == want => Ok(v),
+            v => Err(Self::bad_reference(vr, v, want)),
+        }
+    }
+
+    #[cold]
+    fn bad_reference(vr: u32, v: Option<&VarInfo>, want: VarType) -> Fail {
+        match v {
+            None => Fail::refuse(format!("unknown value reference {vr}")),
+            Some(v) => Fail::refuse(format!(
                 "value reference {vr} ({}) is a {}, not a {}",
                 v.name,
                 ty_name(v.ty),
                 ty_name(want)
-            )));
+            )),
         }
-        Ok(v)
     }
 
+    #[inline(always)]
     fn check_settable(&self, v: &VarInfo) -> Res {
         if settable(v, self.core.state) {
             Ok(())
         } else {
-            Err(Fail::refuse(format!(
-                "{} ({:?}, {:?}) cannot be set in state {:?}",
-                v.name, v.causality, v.variability, self.core.state
-            )))
+            Err(self.not_settable(v))
         }
+    }
+
+    #[cold]
+    fn not_settable(&self, v: &VarInfo) -> Fail {
+        Fail::refuse(format!(
+            "{} ({:?}, {:?}) cannot be set in state {:?}",
+            v.name, v.causality, v.variability, self.core.state
+        ))
     }
 
     fn check_range(v: &VarInfo, x: f64) -> Res {
@@ -408,7 +419,7 @@ impl<M: FmuModel> Instance<M> {
 
     /// All values are checked before any is written: a rejected call changes nothing.
     /// The variable behind `vr` if it has type `want` and may be set now.
-    #[inline]
+    #[inline(always)]
     fn settable_var(&self, vr: u32, want: VarType) -> Res<&'static VarInfo> {
         let v = Self::var(vr, want)?;
         self.check_settable(v)?;

@@ -18,7 +18,7 @@ pub mod types;
 pub mod vars;
 
 pub use model::{FmuModel, Log};
-pub use vars::{Causality, Values, VarInfo, VarType, Variability};
+pub use vars::{Causality, Values, VarInfo, VarType, Variability, settable_mask};
 
 /// Export the FMI 2.0 C ABI for `$model` from the calling `cdylib`.
 ///

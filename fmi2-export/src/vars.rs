@@ -42,6 +42,24 @@ pub struct VarInfo {
     /// Inclusive bounds (Enumerations: the item range); infinite when absent.
     pub min: f64,
     pub max: f64,
+    /// States (bits of `State`) in which fmi2Set* may write it: [`settable_mask`].
+    pub settable_in: u32,
+}
+
+/// Where fmi2SetXXX may write a variable (FMI 2.0 section 4.2.4): inputs and tunable parameters
+/// in Instantiated, InitializationMode and StepComplete; fixed parameters only before the end
+/// of initialization; everything else never. A const fn, so the table carries the answer.
+pub const fn settable_mask(causality: Causality, variability: Variability) -> u32 {
+    use crate::state::State::{InitializationMode, Instantiated, StepComplete};
+    let before_init = Instantiated.bit() | InitializationMode.bit();
+    match (causality, variability) {
+        (_, Variability::Constant) => 0,
+        (Causality::Input, _) | (Causality::Parameter, Variability::Tunable) => {
+            before_init | StepComplete.bit()
+        }
+        (Causality::Parameter, Variability::Fixed) => before_init,
+        _ => 0,
+    }
 }
 
 /// All variable values, indexed by value reference. Each vector spans every reference; only the

@@ -299,7 +299,7 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         let start = start_f64(v)?;
         let _ = writeln!(
             s,
-            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {} }},",
+            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi2_export::settable_mask(fmi2_export::Causality::{caus}, fmi2_export::Variability::{var}) }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),

@@ -1,7 +1,7 @@
 //! Integration of eq. (1) over one communication step with the inputs held (zero-order hold).
 
 use crate::Vec2;
-use crate::plant::{PlantParams, acceleration};
+use crate::plant::{Coefficients, PlantParams};
 use serde::{Deserialize, Serialize};
 
 /// Plant state `[theta, psi, dtheta, dpsi]` split into angles and rates.
@@ -46,10 +46,10 @@ impl StepInputs<'_> {
         self.d_ext + self.d_int.at(t)
     }
 
-    fn derivative(&self, d: &Vec2, s: &PlantState) -> PlantState {
+    fn derivative(&self, k: &Coefficients, d: &Vec2, s: &PlantState) -> PlantState {
         PlantState {
             x: s.dx,
-            dx: acceleration(self.params, &s.x, &s.dx, &self.u, d),
+            dx: k.acceleration(&s.x, &s.dx, &self.u, d),
         }
     }
 }
@@ -81,12 +81,19 @@ impl Method {
     }
 }
 
-fn step_once(method: Method, inp: &StepInputs, t: f64, s: &PlantState, h: f64) -> PlantState {
+fn step_once(
+    method: Method,
+    inp: &StepInputs,
+    k: &Coefficients,
+    t: f64,
+    s: &PlantState,
+    h: f64,
+) -> PlantState {
     match method {
-        Method::Euler => axpy(s, h, &inp.derivative(&inp.d(t), s)),
+        Method::Euler => axpy(s, h, &inp.derivative(k, &inp.d(t), s)),
         Method::Heun => {
-            let k1 = inp.derivative(&inp.d(t), s);
-            let k2 = inp.derivative(&inp.d(t + h), &axpy(s, h, &k1));
+            let k1 = inp.derivative(k, &inp.d(t), s);
+            let k2 = inp.derivative(k, &inp.d(t + h), &axpy(s, h, &k1));
             PlantState {
                 x: s.x + (k1.x + k2.x) * (0.5 * h),
                 dx: s.dx + (k1.dx + k2.dx) * (0.5 * h),
@@ -95,10 +102,10 @@ fn step_once(method: Method, inp: &StepInputs, t: f64, s: &PlantState, h: f64) -
         Method::Rk4 => {
             // The two middle stages share their time: three disturbance evaluations, not four.
             let d_mid = inp.d(t + 0.5 * h);
-            let k1 = inp.derivative(&inp.d(t), s);
-            let k2 = inp.derivative(&d_mid, &axpy(s, 0.5 * h, &k1));
-            let k3 = inp.derivative(&d_mid, &axpy(s, 0.5 * h, &k2));
-            let k4 = inp.derivative(&inp.d(t + h), &axpy(s, h, &k3));
+            let k1 = inp.derivative(k, &inp.d(t), s);
+            let k2 = inp.derivative(k, &d_mid, &axpy(s, 0.5 * h, &k1));
+            let k3 = inp.derivative(k, &d_mid, &axpy(s, 0.5 * h, &k2));
+            let k4 = inp.derivative(k, &inp.d(t + h), &axpy(s, h, &k3));
             let w = h / 6.0;
             PlantState {
                 x: s.x + (k1.x + (k2.x + k3.x) * 2.0 + k4.x) * w,
@@ -129,9 +136,10 @@ pub fn advance(
 ) -> PlantState {
     let n = substeps(h, h_max);
     let dt = h / n as f64;
+    let k = Coefficients::of(inp.params);
     let mut state = *s;
     for i in 0..n {
-        state = step_once(method, inp, t + i as f64 * dt, &state, dt);
+        state = step_once(method, inp, &k, t + i as f64 * dt, &state, dt);
     }
     state
 }

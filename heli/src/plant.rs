@@ -115,24 +115,63 @@ pub fn g0(p: &PlantParams, theta: f64) -> Mat2 {
     Mat2::new(p.kpp / jp, p.kpy / jp, p.kyp / jy, p.kyy / jy)
 }
 
-/// Eq. (1): angular accelerations for the state `(x, dx)`, input `u` and disturbance `d`.
-///
-/// Written as numerator / inertia, the way eq. (1) is printed: one trigonometric evaluation and
-/// two divisions per call (this is the integrator's inner loop). `f0 + g0 u + d` is the same
-/// quantity, checked against this in the tests.
+/// The parameter combinations eq. (1) uses, computed once per parameter set: the integrator
+/// evaluates eq. (1) four times per RK4 step, and divisions are the slowest operations in it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coefficients {
+    kpp: f64,
+    kpy: f64,
+    kyp: f64,
+    kyy: f64,
+    mgl: f64,
+    ml2: f64,
+    two_ml2: f64,
+    dp: f64,
+    dy: f64,
+    jy: f64,
+    inv_pitch_inertia: f64,
+}
+
+impl Coefficients {
+    pub fn of(p: &PlantParams) -> Self {
+        let ml2 = p.ml2();
+        Self {
+            kpp: p.kpp,
+            kpy: p.kpy,
+            kyp: p.kyp,
+            kyy: p.kyy,
+            mgl: p.m * p.g * p.l,
+            ml2,
+            two_ml2: 2.0 * ml2,
+            dp: p.dp,
+            dy: p.dy,
+            jy: p.jy,
+            inv_pitch_inertia: 1.0 / (p.jp + ml2),
+        }
+    }
+
+    /// Eq. (1) as printed (numerator / inertia): one sin/cos pair and one division per call.
+    pub fn acceleration(&self, x: &Vec2, dx: &Vec2, u: &Vec2, d: &Vec2) -> Vec2 {
+        let (dtheta, dpsi) = (dx[0], dx[1]);
+        let (s, c) = x[0].sin_cos();
+        let sc = s * c;
+        let pitch = self.kpp * u[0] + self.kpy * u[1]
+            - self.mgl * c
+            - self.dp * dtheta
+            - self.ml2 * dpsi * dpsi * sc;
+        let yaw =
+            self.kyp * u[0] + self.kyy * u[1] - self.dy * dpsi + self.two_ml2 * dpsi * dtheta * sc;
+        Vec2::new(
+            pitch * self.inv_pitch_inertia + d[0],
+            yaw / (self.jy + self.ml2 * c * c) + d[1],
+        )
+    }
+}
+
+/// Eq. (1): angular accelerations for the state `(x, dx)`, input `u` and disturbance `d`
+/// (`f0 + g0 u + d`, checked against the matrix form in the tests).
 pub fn acceleration(p: &PlantParams, x: &Vec2, dx: &Vec2, u: &Vec2, d: &Vec2) -> Vec2 {
-    let (dtheta, dpsi) = (dx[0], dx[1]);
-    let (s, c) = x[0].sin_cos();
-    let ml2 = p.ml2();
-    let pitch = p.kpp * u[0] + p.kpy * u[1]
-        - p.m * p.g * p.l * c
-        - p.dp * dtheta
-        - ml2 * dpsi * dpsi * s * c;
-    let yaw = p.kyp * u[0] + p.kyy * u[1] - p.dy * dpsi + 2.0 * ml2 * dpsi * dtheta * s * c;
-    Vec2::new(
-        pitch / (p.jp + ml2) + d[0],
-        yaw / (p.jy + ml2 * c * c) + d[1],
-    )
+    Coefficients::of(p).acceleration(x, dx, u, d)
 }
 
 /// Regressor `phi(x, dx)` of eq. (5).
