@@ -93,8 +93,8 @@ pub fn grid(stop: f64, h: f64) -> Vec<f64> {
 }
 
 /// One closed-loop run: the call sequence of `cosim.py`'s `simulate`.
-pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
-    let t = grid(spec.stop_time, spec.step);
+/// Instantiate and initialize both FMUs for `spec`, as `cosim.py` does.
+fn start<'a>(pair: &'a Pair, spec: &RunSpec) -> Result<(fmu::Slave<'a>, fmu::Slave<'a>), String> {
     let mut plant = pair.plant.instantiate("plant")?;
     let mut ctrl = pair.controller.instantiate("controller")?;
     plant.setup(spec.stop_time)?;
@@ -112,6 +112,38 @@ pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
     ctrl.set_named(&cvals)?;
     plant.exit_init()?;
     ctrl.exit_init()?;
+    Ok((plant, ctrl))
+}
+
+/// The coupling alone (read y, set it, read u, set it, step both): what a master that records
+/// nothing else pays. Returns (time, theta, psi, dtheta, dpsi, Vp, Vy) per point.
+pub fn couple(pair: &Pair, spec: &RunSpec) -> Result<Vec<[f64; 7]>, String> {
+    let t = grid(spec.stop_time, spec.step);
+    let (mut plant, mut ctrl) = start(pair, spec)?;
+    let y_vr = pair.plant.vrs(&MEASURED)?;
+    let u_vr = pair.plant.vrs(&["Vp", "Vy"])?;
+    let c_in = pair.controller.vrs(&MEASURED)?;
+    let c_out = pair.controller.vrs(&["Vp", "Vy"])?;
+    let (mut y, mut u) = ([0.0; 4], [0.0; 2]);
+    let mut out = Vec::with_capacity(t.len());
+    for (k, &tk) in t.iter().enumerate() {
+        plant.get_real(&y_vr, &mut y)?;
+        ctrl.set_real(&c_in, &y)?;
+        ctrl.get_real(&c_out, &mut u)?;
+        plant.set_real(&u_vr, &u)?;
+        out.push([tk, y[0], y[1], y[2], y[3], u[0], u[1]]);
+        if let Some(&next) = t.get(k + 1) {
+            ctrl.do_step(tk, next - tk)?;
+            plant.do_step(tk, next - tk)?;
+        }
+    }
+    Ok(out)
+}
+
+/// One closed-loop run: the call sequence of `cosim.py`'s `simulate`.
+pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
+    let t = grid(spec.stop_time, spec.step);
+    let (mut plant, mut ctrl) = start(pair, spec)?;
 
     let y_vr = pair.plant.vrs(&MEASURED)?;
     let u_vr = pair.plant.vrs(&["Vp", "Vy"])?;

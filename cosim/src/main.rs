@@ -91,6 +91,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let specs = scenario::runs(&text, None, None)?;
             let pair = Pair::load(&cli.fmu_dir)?;
             let mut native = Vec::new();
+            let mut coupling = Vec::new();
             let mut direct = Vec::new();
             for _ in 0..reps {
                 let t0 = Instant::now();
@@ -100,12 +101,18 @@ fn real_main(cli: Cli) -> Result<(), String> {
                 native.push(t0.elapsed().as_secs_f64() * 1e3);
                 let t0 = Instant::now();
                 for s in &specs {
+                    std::hint::black_box(heli_cosim::couple(&pair, s)?);
+                }
+                coupling.push(t0.elapsed().as_secs_f64() * 1e3);
+                let t0 = Instant::now();
+                for s in &specs {
                     std::hint::black_box(floor::simulate(s)?);
                 }
                 direct.push(t0.elapsed().as_secs_f64() * 1e3);
             }
             println!("suite_runs {}", specs.len());
             println!("native_suite_ms {:.3}", median(native));
+            println!("coupling_suite_ms {:.3}", median(coupling));
             println!("floor_suite_ms {:.3}", median(direct));
         }
         Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
