@@ -345,13 +345,15 @@ fn bench(args: &[String]) -> Res {
         figure(&native, "native_suite_ms")?,
         figure(&native, "floor_suite_ms")?,
     );
+    let coupling = figure(&native, "coupling_suite_ms")?;
     let mut md = String::new();
     md.push_str("## Suite: 8 runs (S1-S4 x SRASMC/SMC), 10 s each, h = 1 ms (medians)\n\n");
     md.push_str("| master | suite [ms] | per communication step [ns] | vs. no-FMI floor |\n|---|---|---|---|\n");
     for (name, ms) in [
-        ("fmpy master (Python)", fmpy),
-        ("native runner (Rust, fmi crate)", nat),
-        ("heli crate, no FMI (floor)", floor),
+        ("fmpy master (Python), records 33 signals per point", fmpy),
+        ("native runner (Rust, fmi crate), the same calls and records", nat),
+        ("native runner, the 6 coupling calls only", coupling),
+        ("heli crate without FMI (floor), records every sample", floor),
     ] {
         md.push_str(&format!(
             "| {name} | {ms:.1} | {:.0} | {:.1}x |\n",
