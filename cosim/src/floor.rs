@@ -49,14 +49,7 @@ pub fn setup(spec: &RunSpec) -> Result<Setup, String> {
         "smc" => Law::Smc,
         other => return Err(format!("floor: law {other}")),
     };
-    let mut reference = Reference {
-        kind: RefKind::MinimumJerk,
-        target: Vec2::new(0.3, 0.5),
-        start: 0.0,
-        duration: 1.0,
-        sine_amp: Vec2::new(0.2, 0.2),
-        sine_omega: 1.0,
-    };
+    let mut reference = Reference::paper_default();
     for (k, v) in &spec.controller {
         match (k.as_str(), v) {
             ("reference", Value::String(s)) => {

@@ -223,6 +223,27 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
     })
 }
 
+/// The whole job of an FMU crate's `build.rs`: read `modelDescription/<id>.xml` (relative to the
+/// crate) and write the generated variable table to `$OUT_DIR/model_description.rs`. Errors are
+/// reported to cargo as build errors.
+pub fn build_script(model_identifier: &str) {
+    let dir = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_default();
+    let path = format!("{dir}/../modelDescription/{model_identifier}.xml");
+    println!("cargo::rerun-if-changed={path}");
+    let generated = std::fs::read_to_string(&path)
+        .map_err(|e| format!("{path}: {e}"))
+        .and_then(|src| parse(&src))
+        .and_then(|md| rust_table(&md));
+    let out = std::path::Path::new(&std::env::var("OUT_DIR").unwrap_or_default())
+        .join("model_description.rs");
+    match generated
+        .and_then(|code| std::fs::write(&out, code).map_err(|e| format!("{}: {e}", out.display())))
+    {
+        Ok(()) => {}
+        Err(e) => println!("cargo::error={path}: {e}"),
+    }
+}
+
 fn rust_f64(v: f64) -> String {
     if v == f64::INFINITY {
         "f64::INFINITY".into()

@@ -35,6 +35,19 @@ pub struct Reference {
 }
 
 impl Reference {
+    /// The project's default (model-facts.md): 1-s minimum-jerk moves from 0 to 0.3 rad pitch
+    /// and 0.5 rad yaw starting at t = 0 (sine settings at the controller FMU's start values).
+    pub fn paper_default() -> Self {
+        Self {
+            kind: RefKind::MinimumJerk,
+            target: Vec2::new(0.3, 0.5),
+            start: 0.0,
+            duration: 1.0,
+            sine_amp: Vec2::new(0.2, 0.2),
+            sine_omega: 1.0,
+        }
+    }
+
     pub fn at(&self, t: f64) -> RefSample {
         let tau = t - self.start;
         if tau < 0.0 {

@@ -336,3 +336,54 @@ pub fn coverage(api: &Api, n_vars: u32) -> Reached {
     }
     total
 }
+
+/// The two tests of one FMU crate: random sequences keep the invariants, and the fuzzer is not
+/// vacuous. `$krate` is the FMU crate's library name.
+#[macro_export]
+macro_rules! fuzz_tests {
+    ($krate:ident) => {
+        use $krate::fmi2_exports as x;
+
+        fn api() -> Api {
+            Api {
+                guid: $krate::md::GUID,
+                instantiate: x::fmi2Instantiate,
+                free: x::fmi2FreeInstance,
+                setup: x::fmi2SetupExperiment,
+                enter: x::fmi2EnterInitializationMode,
+                exit: x::fmi2ExitInitializationMode,
+                terminate: x::fmi2Terminate,
+                reset: x::fmi2Reset,
+                get_real: x::fmi2GetReal,
+                set_real: x::fmi2SetReal,
+                get_integer: x::fmi2GetInteger,
+                set_integer: x::fmi2SetInteger,
+                set_boolean: x::fmi2SetBoolean,
+                do_step: x::fmi2DoStep,
+                get_state: x::fmi2GetFMUstate,
+                set_state: x::fmi2SetFMUstate,
+                free_state: x::fmi2FreeFMUstate,
+                state_size: x::fmi2SerializedFMUstateSize,
+                serialize: x::fmi2SerializeFMUstate,
+                deserialize: x::fmi2DeSerializeFMUstate,
+                debug_logging: x::fmi2SetDebugLogging,
+                real_status: x::fmi2GetRealStatus,
+            }
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
+            #[test]
+            fn random_call_sequences_keep_the_invariants(ops in proptest::collection::vec(op($krate::md::VARIABLES.len() as u32), 1..120)) {
+                let r = run(&api(), &ops);
+                prop_assert!(r.is_ok(), "{}", r.unwrap_err());
+            }
+        }
+
+        #[test]
+        fn the_fuzzer_reaches_stepping_restoring_and_refusals() {
+            let r = coverage(&api(), $krate::md::VARIABLES.len() as u32);
+            assert!(r.steps > 500 && r.restores > 20 && r.refused > 1000, "{r:?}");
+        }
+    };
+}

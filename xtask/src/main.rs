@@ -351,9 +351,15 @@ fn bench(args: &[String]) -> Res {
     md.push_str("| master | suite [ms] | per communication step [ns] | vs. no-FMI floor |\n|---|---|---|---|\n");
     for (name, ms) in [
         ("fmpy master (Python), records 33 signals per point", fmpy),
-        ("native runner (Rust, fmi crate), the same calls and records", nat),
+        (
+            "native runner (Rust, fmi crate), the same calls and records",
+            nat,
+        ),
         ("native runner, the 6 coupling calls only", coupling),
-        ("heli crate without FMI (floor), records every sample", floor),
+        (
+            "heli crate without FMI (floor), records every sample",
+            floor,
+        ),
     ] {
         md.push_str(&format!(
             "| {name} | {ms:.1} | {:.0} | {:.1}x |\n",

@@ -13,7 +13,7 @@ use heli::closed_loop::{self, Setup};
 use heli::control::ControllerConfig;
 use heli::integrator::{Method, SineDisturbance};
 use heli::plant::PlantParams;
-use heli::reference::{RefKind, Reference};
+use heli::reference::Reference;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -122,14 +122,7 @@ fn direct(varied: bool, disturbed: bool) -> Run {
         method: Method::Rk4,
         h_max: 1e-3,
         controller: ControllerConfig::paper(),
-        reference: Reference {
-            kind: RefKind::MinimumJerk,
-            target: Vec2::new(0.3, 0.5),
-            start: 0.0,
-            duration: 1.0,
-            sine_amp: Vec2::new(0.2, 0.2),
-            sine_omega: 1.0,
-        },
+        reference: Reference::paper_default(),
     };
     // The master above uses k * H as the communication points.
     let grid: Vec<f64> = (0..N).map(|k| k as f64 * H).collect();
