@@ -37,9 +37,11 @@ def test_fmpy_runs_the_ssp_close_to_the_scripts_master(results: Path) -> None:
     # fmpy records after the step: its row k holds the state at t_k + h.
     theta_ssp = r["plant.theta"][: n - 1]
     theta_script = script[1:n, col["theta"]]
-    diff = np.max(np.abs(theta_ssp - theta_script))
+    diff = np.abs(theta_ssp - theta_script)
     assert abs(theta_ssp[-1] - 0.3) < 0.003
-    assert 0 < diff < 5e-3, diff
+    # Measured: 4.9e-3 rad at most (during the move, from the one-step delay), 1.4e-3 rad after 2 s.
+    assert 0 < diff.max() < 1e-2, diff.max()
+    assert diff[2000:].max() < 3e-3, diff[2000:].max()
 
 
 def test_cross_check_sets_replay_exactly(results: Path, fmu_dir: Path) -> None:
