@@ -525,25 +525,42 @@ pub unsafe fn fmi2CancelStep<M: FmuModel>(c: fmi2Component) -> Status {
     unsafe { call::<M>(c, "fmi2CancelStep", state::CANCEL_STEP, |_| Ok(())) }
 }
 
+/// The fmi2Get*Status functions: `pick` answers a status kind for the instance, or `None`
+/// (fmi2Discard: that kind is not available from this function).
+unsafe fn status<M: FmuModel, T>(
+    c: fmi2Component,
+    fname: &str,
+    kind: c_int,
+    value: *mut T,
+    pick: impl FnOnce(&Instance<M>, c_int) -> Option<T>,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, state::GET_STATUS, |i| {
+            if value.is_null() {
+                return Err(Fail::refuse("value is NULL"));
+            }
+            match pick(i, kind) {
+                Some(v) => {
+                    *value = v;
+                    Ok(())
+                }
+                None => Err(Fail::discard(format!(
+                    "status kind {kind} is not available from {fname}"
+                ))),
+            }
+        })
+    }
+}
+
 pub unsafe fn fmi2GetStatus<M: FmuModel>(
     c: fmi2Component,
     kind: c_int,
     value: *mut c_int,
 ) -> Status {
+    // Steps are synchronous: the last step's status is always the one it returned (OK here).
     unsafe {
-        call::<M>(c, "fmi2GetStatus", state::GET_STATUS, |_| {
-            if value.is_null() {
-                return Err(Fail::refuse("value is NULL"));
-            }
-            match kind {
-                DO_STEP_STATUS => {
-                    *value = Status::Ok as c_int;
-                    Ok(())
-                }
-                _ => Err(Fail::discard(format!(
-                    "status kind {kind} is not available from fmi2GetStatus"
-                ))),
-            }
+        status::<M, _>(c, "fmi2GetStatus", kind, value, |_, k| {
+            (k == DO_STEP_STATUS).then_some(Status::Ok as c_int)
         })
     }
 }
@@ -554,19 +571,8 @@ pub unsafe fn fmi2GetRealStatus<M: FmuModel>(
     value: *mut fmi2Real,
 ) -> Status {
     unsafe {
-        call::<M>(c, "fmi2GetRealStatus", state::GET_STATUS, |i| {
-            if value.is_null() {
-                return Err(Fail::refuse("value is NULL"));
-            }
-            match kind {
-                LAST_SUCCESSFUL_TIME => {
-                    *value = i.time();
-                    Ok(())
-                }
-                _ => Err(Fail::discard(format!(
-                    "status kind {kind} is not available from fmi2GetRealStatus"
-                ))),
-            }
+        status::<M, _>(c, "fmi2GetRealStatus", kind, value, |i, k| {
+            (k == LAST_SUCCESSFUL_TIME).then(|| i.time())
         })
     }
 }
@@ -576,16 +582,7 @@ pub unsafe fn fmi2GetIntegerStatus<M: FmuModel>(
     kind: c_int,
     value: *mut fmi2Integer,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2GetIntegerStatus", state::GET_STATUS, |_| {
-            if value.is_null() {
-                return Err(Fail::refuse("value is NULL"));
-            }
-            Err(Fail::discard(format!(
-                "status kind {kind} is not available from fmi2GetIntegerStatus"
-            )))
-        })
-    }
+    unsafe { status::<M, _>(c, "fmi2GetIntegerStatus", kind, value, |_, _| None) }
 }
 
 pub unsafe fn fmi2GetBooleanStatus<M: FmuModel>(
@@ -593,21 +590,10 @@ pub unsafe fn fmi2GetBooleanStatus<M: FmuModel>(
     kind: c_int,
     value: *mut fmi2Boolean,
 ) -> Status {
+    // The slave never asks the master to end the simulation.
     unsafe {
-        call::<M>(c, "fmi2GetBooleanStatus", state::GET_STATUS, |_| {
-            if value.is_null() {
-                return Err(Fail::refuse("value is NULL"));
-            }
-            match kind {
-                TERMINATED => {
-                    // The slave never asks the master to end the simulation.
-                    *value = 0;
-                    Ok(())
-                }
-                _ => Err(Fail::discard(format!(
-                    "status kind {kind} is not available from fmi2GetBooleanStatus"
-                ))),
-            }
+        status::<M, _>(c, "fmi2GetBooleanStatus", kind, value, |_, k| {
+            (k == TERMINATED).then_some(0)
         })
     }
 }
@@ -617,16 +603,8 @@ pub unsafe fn fmi2GetStringStatus<M: FmuModel>(
     kind: c_int,
     value: *mut fmi2String,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2GetStringStatus", state::GET_STATUS, |_| {
-            if value.is_null() {
-                return Err(Fail::refuse("value is NULL"));
-            }
-            Err(Fail::discard(format!(
-                "status kind {kind} is not available (no asynchronous steps)"
-            )))
-        })
-    }
+    // No asynchronous steps, so no pending-status text.
+    unsafe { status::<M, _>(c, "fmi2GetStringStatus", kind, value, |_, _| None) }
 }
 
 /// Model Exchange entry points: exported so that importers resolving every fmi2 symbol load
