@@ -116,6 +116,7 @@ class Instance:
     logging_on: bool = False
     log: list[tuple[int, str, str]] = field(default_factory=list)
     formats: set[bytes] = field(default_factory=set)
+    state: str = ""  # the state the test brought it to (see bring_to)
 
     def __post_init__(self) -> None:
         self._logger = LOGGER(self._on_log)
@@ -194,6 +195,7 @@ STATES = ["Instantiated", "InitializationMode", "StepComplete", "Terminated", "E
 def bring_to(fmu: Fmu, state: str, error_maker: Callable[[Instance], None]) -> Instance:
     """A fresh instance in `state`. `error_maker` drives a StepComplete instance into Error."""
     i = fmu.instance()
+    i.state = state
     if state in ("Instantiated", "AfterReset"):
         if state == "AfterReset":
             _to_step_complete(i)

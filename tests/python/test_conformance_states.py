@@ -99,7 +99,7 @@ def call(fmu: Fmu, i: Instance, fn: str, blob: bytes) -> int:
         return lib.fmi2SetReal(c, in_vr, 1, (C.c_double * 1)(0.1))
     if fn == "fmi2SetInteger":
         # Fixed Integer parameters only before initialization; the state mask is what is tested.
-        n = 1 if i.__dict__.get("state") in (INST, RESET, INIT) else 0
+        n = 1 if i.state in (INST, RESET, INIT) else 0
         return lib.fmi2SetInteger(c, int_vr, n, int_val)
     if fn == "fmi2SetBoolean":
         return lib.fmi2SetBoolean(c, one_vr, 0, integer)
@@ -175,7 +175,6 @@ def test_the_table_covers_every_exported_function(fmu: Fmu) -> None:
 def test_call_in_state(fmu: Fmu, blob: bytes, fn: str, state: str) -> None:
     allowed, expected = EXPECT[fn]
     i = bring_to(fmu, state, make_error(fmu))
-    i.__dict__["state"] = state
     try:
         n_log = len(i.log)
         status = call(fmu, i, fn, blob)
