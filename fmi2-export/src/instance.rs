@@ -580,10 +580,6 @@ impl<M: FmuModel> Instance<M> {
         })
     }
 
-    pub fn saved_count(&self) -> usize {
-        self.saved.len()
-    }
-
     pub fn serialize_fmu_state(&self, handle: usize) -> Res<Vec<u8>> {
         crate::blob::encode(M::GUID, self.saved(handle)?)
     }

@@ -54,7 +54,7 @@ def replay(fmu_path: Path, folder: Path, params: dict[str, object]) -> float:
     in_names, inp = read_csv(folder / f"{fmu_id}_in.csv")
     out_names, ref = read_csv(folder / f"{fmu_id}_ref.csv")
     opt = dict(line.split(",", 1) for line in (folder / f"{fmu_id}_ref.opt").read_text().splitlines())
-    stop, h = float(opt["StopTime"]), float(opt["StepSize"])
+    stop = float(opt["StopTime"])
     with Slave(fmu_path, "replay") as s:
         s.instantiate()
         s.setup(0.0, stop)

@@ -16,7 +16,7 @@ from typing import Any
 
 from . import claims as claims_mod
 from . import crosscheck, figures, report, ssp
-from .config import RunSpec, apply_overrides, load, runs
+from .config import apply_overrides, load, runs
 from .cosim import CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, RunResult, simulate
 from .fmu import FmuError
 from .metrics import run_metrics, worst
@@ -181,10 +181,6 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], a
         for p in sorted(ref_dir.rglob("*")):
             if p.is_file():
                 st.files.append(str(p.relative_to(st.dir)))
-
-
-def run_spec_dict(spec: RunSpec) -> dict[str, Any]:
-    return asdict(spec)
 
 
 if __name__ == "__main__":

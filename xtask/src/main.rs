@@ -239,6 +239,10 @@ fn test(args: &[String]) -> Res {
     fmus()?;
     run(cargo().args(["build", "--release", "--quiet", "-p", "heli-cosim"]))?;
     run(cargo().args(["test", "--workspace", "--quiet"]))?;
+    run(&mut python(
+        "pyflakes",
+        &["scripts".into(), "tests/python".into()],
+    ))?;
     // pytest exits 5 when it collected nothing: that is a failure here, never a pass.
     let mut py = python("pytest", args);
     py.args(["-q", "-p", "no:cacheprovider", "tests/python"]);
