@@ -278,7 +278,7 @@ impl FmuModel for Controller {
         if outcome == Adaptation::Refused {
             if self.refused == 0 {
                 log.warning(format!(
-                    "t = {t}: an adaptation update would make g_hat (near-)singular or non-finite; it was refused and the estimates kept (counted in refused_updates; logged once)"
+                    "t = {t}: an adaptation update would make g_hat (near-)singular, pass it through a singular matrix (det changes sign) or make an estimate non-finite; it was refused and the estimates kept (counted in refused_updates; logged once)"
                 ));
             }
             self.refused = self.refused.saturating_add(1);

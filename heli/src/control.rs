@@ -239,8 +239,9 @@ pub enum Adaptation {
     DeadZone,
     /// Output clamped and `freeze_when_saturated` set.
     FrozenSaturated,
-    /// The update would have made ĝ0 (near-)singular or an estimate non-finite: it was refused
-    /// and the estimates kept, so the output stays finite.
+    /// The update would have made ĝ0 (near-)singular, passed it through a singular matrix (the
+    /// determinant changes sign), or made an estimate non-finite: it was refused and the
+    /// estimates kept, so the output stays finite.
     Refused,
 }
 
@@ -302,8 +303,11 @@ impl ControllerConfig {
         let w = est.w + dw * h;
         let g = est.g + dg * h;
         let finite = w.iter().chain(g.iter()).all(|v| v.is_finite());
-        let det = g.determinant().abs();
-        if !finite || det.is_nan() || det < det_min {
+        let det = g.determinant();
+        // The update moves ĝ0 along a straight line over the step; a sign change of the
+        // determinant means that line crosses a singular matrix, however large the end value.
+        let crosses = det.signum() != est.g.determinant().signum();
+        if !finite || det.is_nan() || det.abs() < det_min || crosses {
             return Adaptation::Refused;
         }
         *est = Estimates { w, g };
@@ -485,6 +489,29 @@ mod tests {
         );
         assert_eq!(r, Adaptation::Refused);
         assert_eq!(est, Estimates::nominal(&cfg.p_nom));
+    }
+
+    #[test]
+    fn update_crossing_a_singular_matrix_is_refused() {
+        let cfg = ControllerConfig::paper();
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let det0 = est.g.determinant();
+        // Twice the step that would zero the first column: the end matrix has |det| = det0,
+        // but the path goes through a singular matrix.
+        let out = ControlOutput {
+            s: Vec2::new(1.0, 0.0),
+            phi: Vec5::zeros(),
+            u: -est.g.column(0).into_owned() * 2.0 / (2.5 * 1e-3),
+            ..ControlOutput::default()
+        };
+        let r = cfg.adapt(
+            &mut est,
+            &out,
+            1e-3,
+            ControllerConfig::SINGULARITY_FRACTION * det0.abs(),
+        );
+        assert_eq!(r, Adaptation::Refused);
+        assert_eq!(est.g.determinant(), det0);
     }
 
     #[test]

@@ -190,3 +190,22 @@ def test_update_to_non_finite_estimates_is_refused_with_one_warning(controller_f
         assert len(warnings) == 1 and "logStatusWarning" in warnings[0]
         est = c.get_real(c.vrs([f"W_hat_{i}_{j}" for i in range(1, 6) for j in (1, 2)]))
         assert all(math.isfinite(v) for v in est)
+
+
+def test_update_through_a_singular_g_hat_is_refused(controller_fmu: Path) -> None:
+    """The controller alone, held at a large constant error with the transposed law and a big
+    Gamma2: each raw update would flip the sign of det(g_hat), i.e. pass through singularity."""
+    with started(controller_fmu, "c", reference="external", g_law="transposed", Gamma2_1=100.0, Gamma2_2=100.0) as c:
+        vr = c.vrs(["theta", "psi", "dtheta", "dpsi", "theta_ref", "psi_ref"])
+        g_vr = c.vrs(["g_hat_1_1", "g_hat_2_1", "g_hat_1_2", "g_hat_2_2"])
+        det0 = np.linalg.det(np.array(c.get_real(g_vr)).reshape(2, 2, order="F"))
+        outputs = []
+        for k in range(500):
+            c.set_real(vr, [0.5, 0.5, 0.0, 0.0, 0.0, 0.0])
+            outputs.append(c.get_real(c.vrs(["Vp", "Vy"])))
+            c.do_step(k * H, H)
+        assert np.isfinite(outputs).all()
+        assert c.get_integer(c.vrs(["refused_updates"]))[0] > 0
+        det = np.linalg.det(np.array(c.get_real(g_vr)).reshape(2, 2, order="F"))
+        assert det * det0 > 0 and abs(det) >= 1e-3 * abs(det0)
+        assert sum("refused" in line for line in c.log) == 1
