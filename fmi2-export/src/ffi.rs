@@ -24,11 +24,10 @@ unsafe fn instance<'a, M: FmuModel>(c: fmi2Component) -> Option<&'a mut Instance
     (inst.magic == Instance::<M>::MAGIC).then_some(inst)
 }
 
-unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if p.is_null() {
+/// Whether an array argument of length `n` can be turned into a slice (NULL is fine only for
+/// an empty array; a garbage length is refused).
+fn check_array(is_null: bool, n: usize, what: &str) -> Res {
+    if is_null {
         return Err(Fail::refuse(format!(
             "{what} is NULL but its length is {n}"
         )));
@@ -38,6 +37,14 @@ unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
             "{what} length {n} is implausibly large"
         )));
     }
+    Ok(())
+}
+
+unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    check_array(p.is_null(), n, what)?;
     // SAFETY: non-null, length bounded; the host guarantees n readable elements.
     Ok(unsafe { std::slice::from_raw_parts(p, n) })
 }
@@ -46,16 +53,7 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Res<&'a mut [T]> 
     if n == 0 {
         return Ok(&mut []);
     }
-    if p.is_null() {
-        return Err(Fail::refuse(format!(
-            "{what} is NULL but its length is {n}"
-        )));
-    }
-    if n > MAX_ARRAY {
-        return Err(Fail::refuse(format!(
-            "{what} length {n} is implausibly large"
-        )));
-    }
+    check_array(p.is_null(), n, what)?;
     // SAFETY: as above, for n writable elements.
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }

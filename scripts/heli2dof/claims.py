@@ -27,6 +27,10 @@ def _fmt(x: float, unit: str = "") -> str:
     return "never" if x == float("inf") else f"{x:.3g}{unit}"
 
 
+def _per_run(values: dict[tuple[str, str], float], unit: str) -> str:
+    return "; ".join(f"{s} {law}: {_fmt(v, unit)}" for (s, law), v in values.items())
+
+
 def evaluate(m: dict[tuple[str, str], dict[str, Any]]) -> list[Claim]:
     """`m[(scenario, law)]` holds the metrics of the paper's main runs."""
     claims: list[Claim] = []
@@ -50,7 +54,7 @@ def evaluate(m: dict[tuple[str, str], dict[str, Any]]) -> list[Claim]:
         ok = all(v < ERROR_CLAIM_PCT for v in err.values())
         claims.append(Claim(
             "S1-S2: tracking error < 0.4 %",
-            "; ".join(f"{s} {law}: {_fmt(err[(s, law)], ' %')}" for s, law in nominal),
+            _per_run(err, " %"),
             "reproduces" if ok else "does not reproduce",
             "" if ok else "The largest error after the move exceeds 0.4 % of the move amplitude.",
         ))
@@ -58,7 +62,7 @@ def evaluate(m: dict[tuple[str, str], dict[str, Any]]) -> list[Claim]:
         ok = all(v < OVERSHOOT_ZERO_PCT for v in ov.values())
         claims.append(Claim(
             "S1-S2: zero overshoot",
-            "; ".join(f"{s} {law}: {_fmt(ov[(s, law)], ' %')}" for s, law in nominal),
+            _per_run(ov, " %"),
             "reproduces" if ok else "does not reproduce",
             "" if ok else "Above {:g} % in {}. The figure is the largest excursion beyond the target after it is first "
             "reached, so under the S2 disturbance it is the disturbance ripple (the same size as the tracking "
