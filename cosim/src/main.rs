@@ -1,57 +1,13 @@
 //! `heli-cosim` (also `cargo xtask cosim`): run scenarios natively, time the suites, and tabulate
 //! the plant integrator's accuracy per cost.
 
-use clap::{Parser, Subcommand};
 use heli_cosim::{Pair, floor, scenario, simulate};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-#[derive(Parser)]
-#[command(version, about)]
-struct Cli {
-    /// Folder with Heli2DofPlant.fmu and Heli2DofController.fmu
-    #[arg(long, default_value = "target/fmu", global = true)]
-    fmu_dir: PathBuf,
-    /// Scenario file
-    #[arg(long, default_value = "scripts/scenarios.toml", global = true)]
-    scenario_file: PathBuf,
-    #[command(subcommand)]
-    cmd: Cmd,
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Run scenarios and write <scenario>_<law>.csv into --out
-    Run {
-        #[arg(long, default_value = "results-native")]
-        out: PathBuf,
-        /// Comma-separated scenario names (default: all)
-        #[arg(long, value_delimiter = ',')]
-        scenarios: Option<Vec<String>>,
-        /// Comma-separated laws (default: srasmc,smc)
-        #[arg(long, value_delimiter = ',')]
-        laws: Option<Vec<String>>,
-    },
-    /// Time the 8-run suite through the FMUs and over the heli crate (no FMI); medians
-    Bench {
-        #[arg(long, default_value_t = 7)]
-        reps: usize,
-    },
-    /// Step one plant and one controller instance N times (a fixed workload for callgrind / perf)
-    Profile {
-        #[arg(long, default_value_t = 100_000)]
-        steps: usize,
-        /// Which part: loop (the closed loop), plant (SetReal + DoStep), controller (SetReal 4 + GetReal 2 + DoStep)
-        #[arg(long, default_value = "loop")]
-        only: String,
-    },
-    /// Plant accuracy per cost: max state error of a 10-s open-loop run with recorded inputs
-    Accuracy {
-        #[arg(long, default_value_t = 5)]
-        reps: usize,
-    },
-}
+mod cli;
+use cli::{Cli, Cmd};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -59,7 +15,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = cli::parse_or_exit("heli-cosim", std::env::args_os());
     match real_main(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

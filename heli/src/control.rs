@@ -36,7 +36,7 @@ pub struct Gains {
 }
 
 impl Gains {
-    /// Section 4 with the project's decisions: Gamma1 = 1e3 I5, sigma = 0.02 (model-facts.md).
+    /// Section 4 with the project's decisions: Gamma1 = 1e3 I5, sigma = 0.02 (docs/decisions.md).
     pub const PAPER: Self = Self {
         c: Vec2::new(10.0, 10.0),
         k: Vec2::new(20.0, 20.0),
@@ -94,7 +94,7 @@ pub struct Estimates {
 }
 
 impl Estimates {
-    /// Initial estimates: the nominal W and g0 at theta = 0 (model-facts.md).
+    /// Initial estimates: the nominal W and g0 at theta = 0 (docs/decisions.md).
     pub fn nominal(p: &PlantParams) -> Self {
         Self {
             w: w_matrix(p, 0.0),

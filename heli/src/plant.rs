@@ -227,8 +227,8 @@ mod tests {
         let rhs = p.m * p.g * p.l;
         let det = a * d - b * c;
         assert!((u[0] - rhs * d / det).abs() < 1e-12 && (u[1] + rhs * c / det).abs() < 1e-12);
-        // model-facts.md quotes 0.2993 V / 3.088 V; the exact values are 0.29916 V / 3.0867 V
-        // (0.05 % apart: rounding in the note), so compare at 0.1 %.
+        // The rounded hover voltages often quoted for this parameter set are 0.2993 V / 3.088 V;
+        // the exact values are 0.29916 V / 3.0867 V (docs/decisions.md), so compare at 0.1 %.
         assert!((u[0] / 0.2993 - 1.0).abs() < 1e-3, "Vp = {}", u[0]);
         assert!((u[1] / 3.088 - 1.0).abs() < 1e-3, "Vy = {}", u[1]);
     }

@@ -1,6 +1,6 @@
 //! Reference trajectories `x_d(t)` with their first and second derivatives.
 //!
-//! The paper does not state its references; model-facts.md fixes a 1-s minimum-jerk move as the
+//! The paper does not state its references; docs/decisions.md (References) fixes a 1-s minimum-jerk move as the
 //! default. Steps and sines are the options a user studying the controllers needs.
 
 use crate::Vec2;
@@ -35,7 +35,7 @@ pub struct Reference {
 }
 
 impl Reference {
-    /// The project's default (model-facts.md): 1-s minimum-jerk moves from 0 to 0.3 rad pitch
+    /// The project's default (docs/decisions.md, References): 1-s minimum-jerk moves from 0 to 0.3 rad pitch
     /// and 0.5 rad yaw starting at t = 0 (sine settings at the controller FMU's start values).
     pub fn paper_default() -> Self {
         Self {

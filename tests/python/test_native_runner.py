@@ -18,7 +18,7 @@ def native(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
     if not exe.exists():
         subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "heli-cosim"], cwd=ROOT, check=True)
     out = tmp_path_factory.mktemp("native")
-    subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "scripts/scenarios.toml"),
+    subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/scenarios.toml"),
                     "run", "--out", str(out)], check=True, capture_output=True)
     return out
 

@@ -1,22 +1,103 @@
 //! `cargo xtask <command>`: the project's automation, so that a fresh machine needs nothing but
-//! the two README commands.
-//!
-//! - `setup`: Debian packages (libclang-dev for the `fmi` crate's bindgen) and the Python
-//!   virtual environment `.venv` from `scripts/requirements.txt`; both idempotent.
-//! - `fmus`: release build of both FMU crates and deterministic packaging into `target/fmu/`.
-//! - `test`: everything CI checks: fmt, clippy, Rust tests, Python tests.
-//! - `scenarios [ARGS]`: the four paper scenarios; ARGS go to `python -m heli2dof.scenarios`.
-//! - `cosim [ARGS]`: the native runner `heli-cosim` (run / bench / accuracy / profile).
-//! - `bench [--reps N]`: every benchmark of BENCHMARKS.md in one invocation; the tables go to
-//!   stdout and `target/bench/summary.md`.
+//! the two README commands. `cargo xtask --help` describes every command.
 #![forbid(unsafe_code)]
 
+use clap::{Parser, Subcommand};
 use sha2::{Digest, Sha256};
-use std::io::Write as _;
+use std::io::{BufRead as _, BufReader, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::{Command, ExitCode, Stdio};
+use std::time::Instant;
 
-type Res<T = ()> = Result<T, String>;
+#[path = "../../cosim/src/cli.rs"]
+mod cosim_cli;
+
+/// What xtask installs, said once here and printed by `cargo xtask setup --help` and the README.
+const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
+
+#[derive(Parser)]
+#[command(
+    name = "cargo xtask",
+    bin_name = "cargo xtask",
+    about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `cosim`, `test`, `bench` \
+             and `setup` first install what they need (idempotently): a Python virtual environment \
+             .venv with the pinned python/requirements.txt and the heli2dof package; `test`, `bench` \
+             and `setup` also the Debian packages libclang-dev, valgrind and gcc.",
+    disable_help_subcommand = true,
+    arg_required_else_help = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Install everything: Debian packages libclang-dev, valgrind, gcc (apt-get, only if missing)
+    /// and .venv with the pinned Python requirements and the heli2dof package (editable)
+    Setup,
+    /// Build both FMUs (release) and package them deterministically into target/fmu/
+    Fmus,
+    /// The whole test suite, in stages: set-up, fmt, clippy, FMUs, native runner, Rust tests,
+    /// pyflakes, pytest; ends with one summary line. Extra arguments go to pytest
+    Test {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "PYTEST ARGS"
+        )]
+        pytest: Vec<String>,
+    },
+    /// Build the FMUs and run the paper's four scenarios into results/ (the arguments are those of
+    /// `heli2dof scenarios`; `cargo xtask scenarios --help` lists them)
+    #[command(disable_help_flag = true)]
+    Scenarios {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
+    /// The native co-simulation runner heli-cosim (run / bench / profile / accuracy;
+    /// `cargo xtask cosim --help` lists them)
+    #[command(disable_help_flag = true)]
+    Cosim {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
+    /// Every benchmark of BENCHMARKS.md in one invocation (fmpy master, native runner, no-FMI
+    /// floor, criterion, callgrind, accuracy); tables to stdout and target/bench/summary.md
+    Bench {
+        /// Repetitions of each timed suite (medians are reported)
+        #[arg(long, default_value_t = 7, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        reps: u32,
+    },
+}
+
+type Res<T = ()> = Result<T, Failure>;
+
+/// Why a command stopped: a message, or a child's exit code already explained by the child.
+enum Failure {
+    Msg(String),
+    Exit(u8),
+}
+
+impl From<String> for Failure {
+    fn from(s: String) -> Self {
+        Failure::Msg(s)
+    }
+}
+
+impl From<&str> for Failure {
+    fn from(s: &str) -> Self {
+        Failure::Msg(s.to_owned())
+    }
+}
 
 const FMUS: [(&str, &str); 2] = [
     ("plant-fmu", "Heli2DofPlant"),
@@ -30,16 +111,110 @@ fn root() -> PathBuf {
         .unwrap_or_default()
 }
 
+fn clock(secs: f64) -> String {
+    if secs < 60.0 {
+        format!("{secs:.1} s")
+    } else {
+        format!("{}m{:02.0}s", (secs / 60.0).floor(), secs % 60.0)
+    }
+}
+
+/// Stages of a long command: each announced with its number and the time since the start, each
+/// closed with its own duration, so that nothing runs for minutes without a word.
+struct Stages {
+    t0: Instant,
+    n: usize,
+    passed: Vec<String>,
+}
+
+impl Stages {
+    fn new() -> Self {
+        Stages {
+            t0: Instant::now(),
+            n: 0,
+            passed: Vec::new(),
+        }
+    }
+
+    fn run<T>(&mut self, name: &str, f: impl FnOnce() -> Res<T>) -> Res<T> {
+        self.n += 1;
+        let start = Instant::now();
+        eprintln!(
+            "xtask: == stage {} {name} (at {}) ==",
+            self.n,
+            clock(self.t0.elapsed().as_secs_f64())
+        );
+        let r = f();
+        let took = clock(start.elapsed().as_secs_f64());
+        match &r {
+            Ok(_) => {
+                eprintln!("xtask: == {name}: passed in {took} ==");
+                self.passed.push(name.to_owned());
+            }
+            Err(_) => eprintln!("xtask: == {name}: FAILED after {took} =="),
+        }
+        r
+    }
+
+    fn elapsed(&self) -> String {
+        clock(self.t0.elapsed().as_secs_f64())
+    }
+}
+
+fn status_of(cmd: &mut Command) -> Res<std::process::ExitStatus> {
+    eprintln!("xtask: running {}", shown(cmd));
+    cmd.status()
+        .map_err(|e| Failure::Msg(format!("cannot start {}: {e}", shown(cmd))))
+}
+
+fn shown(cmd: &Command) -> String {
+    let mut s = cmd.get_program().to_string_lossy().into_owned();
+    for a in cmd.get_args() {
+        s.push(' ');
+        s.push_str(&a.to_string_lossy());
+    }
+    s
+}
+
 fn run(cmd: &mut Command) -> Res {
-    eprintln!("xtask: running {cmd:?}");
-    let st = cmd
-        .status()
-        .map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
+    let st = status_of(cmd)?;
     if st.success() {
         Ok(())
     } else {
-        Err(format!("{cmd:?} failed with {st}"))
+        Err(format!("`{}` failed with {st}", shown(cmd)).into())
     }
+}
+
+/// Run a command, echoing its standard output line by line as it comes (to stderr, so that
+/// progress shows), and return that output.
+fn run_tee(cmd: &mut Command) -> Res<(std::process::ExitStatus, String)> {
+    eprintln!("xtask: running {}", shown(cmd));
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start {}: {e}", shown(cmd)))?;
+    let mut text = String::new();
+    if let Some(out) = child.stdout.take() {
+        for line in BufReader::new(out).lines() {
+            let line = line.map_err(|e| e.to_string())?;
+            if !is_noise(&line) {
+                eprintln!("{line}");
+            }
+            text.push_str(&line);
+            text.push('\n');
+        }
+    }
+    let st = child.wait().map_err(|e| e.to_string())?;
+    Ok((st, text))
+}
+
+/// cargo test's lines for test binaries with no tests (doc-test harnesses of crates without doc
+/// tests, the cdylibs): they say nothing.
+fn is_noise(line: &str) -> bool {
+    let l = line.trim();
+    l == "running 0 tests"
+        || (l.starts_with("test result: ok. 0 passed; 0 failed; 0 ignored"))
+        || l.is_empty()
 }
 
 fn cargo() -> Command {
@@ -61,8 +236,13 @@ fn ensure_debian_packages(pkgs: &[&str]) -> Res {
         })
         .collect();
     if missing.is_empty() {
+        eprintln!("xtask: Debian packages present: {}", pkgs.join(", "));
         return Ok(());
     }
+    eprintln!(
+        "xtask: installing Debian packages {} (apt-get, about a minute)",
+        missing.join(", ")
+    );
     let sudo = Command::new("id")
         .arg("-u")
         .output()
@@ -90,16 +270,21 @@ fn venv_python() -> PathBuf {
     root().join(".venv/bin/python")
 }
 
-/// Create `.venv` and install the pinned requirements, unless the stamp says this exact
-/// requirements file is already installed.
+/// Create `.venv`, install the pinned requirements and the heli2dof package (editable), unless
+/// the stamp says this exact requirements file and package metadata are installed.
 fn ensure_venv() -> Res {
-    let req = root().join("scripts/requirements.txt");
-    let text = std::fs::read(&req).map_err(|e| format!("{}: {e}", req.display()))?;
-    let want = format!("{:x}", Sha256::digest(&text));
+    let req = root().join("python/requirements.txt");
+    let project = root().join("python/pyproject.toml");
+    let mut h = Sha256::new();
+    for f in [&req, &project] {
+        h.update(std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?);
+    }
+    let want = format!("{:x}", h.finalize());
     let stamp = root().join(".venv/.requirements.sha256");
     if venv_python().exists()
         && std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
     {
+        eprintln!("xtask: .venv up to date (python/requirements.txt, heli2dof package)");
         return Ok(());
     }
     if !venv_python().exists() {
@@ -112,6 +297,7 @@ fn ensure_venv() -> Res {
                     .is_ok_and(|o| o.status.success())
             })
             .ok_or("no python3 on PATH")?;
+        eprintln!("xtask: creating the Python virtual environment .venv");
         if run(Command::new(py)
             .args(["-m", "venv"])
             .arg(root().join(".venv")))
@@ -124,22 +310,40 @@ fn ensure_venv() -> Res {
                 .arg(root().join(".venv")))?;
         }
     }
-    run(Command::new(venv_python())
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "-r",
-        ])
-        .arg(&req))?;
-    std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()))
+    let n = std::fs::read_to_string(&req)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .count();
+    eprintln!(
+        "xtask: installing {n} pinned Python packages into .venv (a minute or two the first time)"
+    );
+    let pip = |args: &[&str]| {
+        run(Command::new(venv_python())
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--disable-pip-version-check",
+                "--progress-bar",
+                "off",
+            ])
+            .args(args))
+    };
+    pip(&["-r", &req.to_string_lossy()])?;
+    eprintln!("xtask: installing the heli2dof package (editable) into .venv");
+    pip(&[
+        "--no-deps",
+        "--no-build-isolation",
+        "--editable",
+        &root().join("python").to_string_lossy(),
+    ])?;
+    std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()).into())
 }
 
-fn setup(with_rust_importer: bool) -> Res {
-    if with_rust_importer {
-        ensure_debian_packages(&["libclang-dev", "valgrind", "gcc"])?;
+fn setup(with_test_tools: bool) -> Res {
+    if with_test_tools {
+        ensure_debian_packages(&DEBIAN_FOR_TESTS)?;
     }
     ensure_venv()
 }
@@ -148,7 +352,7 @@ fn setup(with_rust_importer: bool) -> Res {
 fn write_atomic(path: &Path, bytes: &[u8]) -> Res {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
 /// A deterministic archive: sorted entries, fixed timestamps and permissions.
@@ -200,7 +404,7 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
 
 fn fmus() -> Res {
     let mut c = cargo();
-    c.args(["build", "--release", "--quiet"]);
+    c.args(["build", "--release"]);
     for (krate, _) in FMUS {
         c.args(["-p", krate]);
     }
@@ -214,77 +418,206 @@ fn fmus() -> Res {
     Ok(())
 }
 
-fn python(module: &str, args: &[String]) -> Command {
+/// The venv's Python on the heli2dof package; run in the caller's directory, so that relative
+/// paths (`--out`) mean what the user expects.
+fn python(args: &[&str]) -> Command {
     let mut c = Command::new(venv_python());
-    c.current_dir(root())
-        .env("PYTHONPATH", root().join("scripts"))
-        .env("HELI2DOF_FMU_DIR", root().join("target/fmu"))
-        .args(["-m", module])
+    c.env("HELI2DOF_FMU_DIR", root().join("target/fmu"))
         .args(args);
     c
 }
 
-fn test(args: &[String]) -> Res {
-    setup(true)?;
-    run(cargo().args(["fmt", "--all", "--", "--check"]))?;
-    run(cargo().args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--quiet",
-        "--",
-        "-D",
-        "warnings",
-    ]))?;
-    fmus()?;
-    run(cargo().args(["build", "--release", "--quiet", "-p", "heli-cosim"]))?;
-    run(cargo().args(["test", "--workspace", "--quiet"]))?;
-    run(&mut python(
-        "pyflakes",
-        &["scripts".into(), "tests/python".into()],
-    ))?;
-    // pytest exits 5 when it collected nothing: that is a failure here, never a pass.
-    let mut py = python("pytest", args);
-    py.args(["-q", "-p", "no:cacheprovider", "tests/python"]);
-    eprintln!("xtask: running {py:?}");
-    let st = py.status().map_err(|e| e.to_string())?;
-    match st.code() {
+/// Test counts read from the runners' own closing lines.
+#[derive(Default)]
+struct Counts {
+    passed: u64,
+    failed: u64,
+    skipped: u64,
+}
+
+impl Counts {
+    /// `test result: ok. 40 passed; 0 failed; 2 ignored; ...` lines of cargo test.
+    fn add_cargo(&mut self, text: &str) {
+        for l in text.lines() {
+            if let Some(rest) = l.trim().strip_prefix("test result: ") {
+                for part in rest.split(';') {
+                    let mut w = part.split_whitespace().rev();
+                    let (what, n) = (w.next(), w.next().and_then(|n| n.parse::<u64>().ok()));
+                    match (what, n) {
+                        (Some("passed"), Some(n)) => self.passed += n,
+                        (Some("failed"), Some(n)) => self.failed += n,
+                        (Some("ignored"), Some(n)) => self.skipped += n,
+                        _ => {}
+                    }
+                }
+            }
+        }
+    }
+
+    /// pytest's last line: `=== 612 passed, 2 skipped in 130.2s ===`.
+    fn add_pytest(&mut self, text: &str) {
+        let Some(last) = text
+            .lines()
+            .rev()
+            .find(|l| l.contains(" in ") && (l.contains("passed") || l.contains("failed")))
+        else {
+            return;
+        };
+        for part in last.trim_matches(|c| c == '=' || c == ' ').split(',') {
+            let mut w = part.split_whitespace();
+            let (n, what) = (w.next().and_then(|n| n.parse::<u64>().ok()), w.next());
+            match (n, what) {
+                (Some(n), Some("passed")) => self.passed += n,
+                (Some(n), Some("failed" | "error" | "errors")) => self.failed += n,
+                (Some(n), Some("skipped" | "xfailed" | "deselected")) => self.skipped += n,
+                _ => {}
+            }
+        }
+    }
+}
+
+fn test(pytest_args: &[String]) -> Res {
+    let mut st = Stages::new();
+    let mut counts = Counts::default();
+    let total_stages = 8;
+    let r = (|| -> Res {
+        st.run("set-up (Debian packages, .venv)", || setup(true))?;
+        st.run("cargo fmt --check", || {
+            run(cargo().args(["fmt", "--all", "--", "--check"]))
+        })?;
+        st.run("cargo clippy -D warnings", || {
+            run(cargo().args([
+                "clippy",
+                "--workspace",
+                "--all-targets",
+                "--",
+                "-D",
+                "warnings",
+            ]))
+        })?;
+        st.run("build and package the FMUs", fmus)?;
+        st.run("build the native runner", || {
+            run(cargo().args(["build", "--release", "-p", "heli-cosim"]))
+        })?;
+        st.run("Rust tests (cargo test --workspace)", || {
+            let (status, text) = run_tee(cargo().args(["test", "--workspace", "--quiet"]))?;
+            counts.add_cargo(&text);
+            if status.success() {
+                Ok(())
+            } else {
+                Err(format!("cargo test failed with {status}").into())
+            }
+        })?;
+        st.run("pyflakes", || {
+            run(python(&["-m", "pyflakes", "python", "tests/python"]).current_dir(root()))
+        })?;
+        st.run("pytest (tests/python)", || {
+            let mut py = python(&["-m", "pytest", "-p", "no:cacheprovider", "-rfEs"]);
+            py.current_dir(root())
+                .env("HELI2DOF_XTASK_TEST", "1")
+                .arg("tests/python")
+                .args(pytest_args);
+            let (status, text) = run_tee(&mut py)?;
+            counts.add_pytest(&text);
+            // pytest exits 5 when it collected nothing: that is a failure here, never a pass.
+            match status.code() {
+                Some(0) => Ok(()),
+                Some(5) => Err("pytest collected no tests".into()),
+                _ => Err(format!("pytest failed with {status}").into()),
+            }
+        })?;
+        Ok(())
+    })();
+    let failed_stages = usize::from(r.is_err());
+    eprintln!(
+        "xtask test: {} of {total_stages} stages passed{}; tests: {} passed, {} failed, {} skipped; {} total",
+        st.passed.len(),
+        if failed_stages > 0 {
+            format!(", stage {} failed", st.n)
+        } else {
+            String::new()
+        },
+        counts.passed,
+        counts.failed,
+        counts.skipped,
+        st.elapsed()
+    );
+    r
+}
+
+/// Forward to `heli2dof scenarios` with the child's own exit code: a user error there is one
+/// line and exit 2, and xtask adds nothing to it.
+fn child_exit(cmd: &mut Command) -> Res {
+    let status = status_of(cmd)?;
+    match status.code() {
         Some(0) => Ok(()),
-        Some(5) => Err("pytest collected no tests".into()),
-        _ => Err(format!("pytest failed with {st}")),
+        Some(c) => Err(Failure::Exit(u8::try_from(c).unwrap_or(1))),
+        None => Err(format!("`{}` was killed: {status}", shown(cmd)).into()),
     }
 }
 
 fn scenarios(args: &[String]) -> Res {
-    setup(false)?;
-    fmus()?;
-    run(&mut python("heli2dof.scenarios", args))
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        // Help needs neither the build nor fmpy: the CLI module imports its work lazily.
+        let py = if venv_python().exists() {
+            venv_python()
+        } else {
+            PathBuf::from("python3")
+        };
+        let mut c = Command::new(py);
+        c.env("PYTHONPATH", root().join("python"))
+            .args(["-m", "heli2dof.scenarios"])
+            .args(args);
+        return child_exit(&mut c);
+    }
+    let mut st = Stages::new();
+    st.run("set-up (.venv)", || setup(false))?;
+    st.run("build and package the FMUs", fmus)?;
+    st.run("scenarios", || {
+        let mut c = python(&["-m", "heli2dof.scenarios"]);
+        c.args(args);
+        child_exit(&mut c)
+    })?;
+    Ok(())
 }
 
-/// Run a command and return its standard output (echoed), failing on a non-zero exit.
-fn output(cmd: &mut Command) -> Res<String> {
-    eprintln!("xtask: running {cmd:?}");
-    let out = cmd
-        .output()
-        .map_err(|e| format!("cannot start {cmd:?}: {e}"))?;
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    if !out.status.success() {
-        return Err(format!(
-            "{cmd:?} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    Ok(text)
+fn cosim(args: &[String]) -> Res {
+    // Check the arguments (and print help) before building anything.
+    let prog = "cargo xtask cosim";
+    let _ = cosim_cli::parse_or_exit(
+        prog,
+        std::iter::once(prog.to_owned()).chain(args.iter().cloned()),
+    );
+    let mut st = Stages::new();
+    st.run("set-up (.venv)", || setup(false))?;
+    st.run("build and package the FMUs", fmus)?;
+    st.run("heli-cosim", || {
+        child_exit(
+            cargo()
+                .args(["run", "--release", "--quiet", "-p", "heli-cosim", "--"])
+                .args(args),
+        )
+    })
 }
 
 fn figure(text: &str, key: &str) -> Res<f64> {
     text.lines()
         .find_map(|l| l.strip_prefix(key).and_then(|v| v.trim().parse().ok()))
-        .ok_or_else(|| format!("no `{key}` in the benchmark output"))
+        .ok_or_else(|| Failure::Msg(format!("no `{key}` in the benchmark output")))
 }
 
 fn cosim_bin() -> PathBuf {
     root().join("target/release/heli-cosim")
+}
+
+/// Output of a benchmark command, shown as it comes, failing on a non-zero exit.
+fn bench_output(cmd: &mut Command) -> Res<String> {
+    let (status, text) = run_tee(cmd)?;
+    if status.success() {
+        Ok(text)
+    } else {
+        Err(format!("`{}` failed with {status}", shown(cmd)).into())
+    }
 }
 
 /// Instructions per closed-loop communication step (callgrind: repeatable on a noisy machine),
@@ -295,6 +628,7 @@ fn instructions_per_step() -> Res<Option<f64>> {
     }
     let count = |steps: u32| -> Res<f64> {
         let out = root().join(format!("target/bench/callgrind.{steps}.out"));
+        eprintln!("xtask: callgrind, {steps} closed-loop steps");
         let o = Command::new("valgrind")
             .args([
                 "--tool=callgrind",
@@ -313,37 +647,41 @@ fn instructions_per_step() -> Res<Option<f64>> {
                     .map(|v| v.trim().replace(',', ""))
             })
             .and_then(|v| v.parse().ok())
-            .ok_or_else(|| "no instruction count from callgrind".to_owned())
+            .ok_or_else(|| Failure::Msg("no instruction count from callgrind".to_owned()))
     };
     Ok(Some((count(30_000)? - count(10_000)?) / 20_000.0))
 }
 
-fn bench(args: &[String]) -> Res {
-    setup(true)?;
-    fmus()?;
-    run(cargo().args(["build", "--release", "--quiet", "-p", "heli-cosim"]))?;
+fn bench(reps: u32) -> Res {
+    let mut st = Stages::new();
+    st.run("set-up", || setup(true))?;
+    st.run("build and package the FMUs", fmus)?;
+    st.run("build the native runner", || {
+        run(cargo().args(["build", "--release", "-p", "heli-cosim"]))
+    })?;
     std::fs::create_dir_all(root().join("target/bench")).map_err(|e| e.to_string())?;
-    let reps = args
-        .iter()
-        .position(|a| a == "--reps")
-        .and_then(|i| args.get(i + 1))
-        .map_or("7", String::as_str);
-    let native = output(
-        Command::new(cosim_bin())
-            .args(["bench", "--reps", reps])
-            .current_dir(root()),
-    )?;
-    let py = output(&mut python(
-        "heli2dof.bench",
-        &["--reps".into(), reps.into()],
-    ))?;
-    let accuracy = output(
-        Command::new(cosim_bin())
-            .args(["accuracy", "--reps", "3"])
-            .current_dir(root()),
-    )?;
-    let criterion = output(cargo().args(["bench", "--quiet", "-p", "heli-cosim"]))?;
-    let instr = instructions_per_step()?;
+    let reps = reps.to_string();
+    let native = st.run("native runner suites", || {
+        bench_output(
+            Command::new(cosim_bin())
+                .args(["bench", "--reps", &reps])
+                .current_dir(root()),
+        )
+    })?;
+    let py = st.run("fmpy master suite", || {
+        bench_output(python(&["-m", "heli2dof.bench", "--reps", &reps]).current_dir(root()))
+    })?;
+    let accuracy = st.run("plant accuracy per cost", || {
+        bench_output(
+            Command::new(cosim_bin())
+                .args(["accuracy", "--reps", "3"])
+                .current_dir(root()),
+        )
+    })?;
+    let criterion = st.run("criterion (cargo bench -p heli-cosim)", || {
+        bench_output(cargo().args(["bench", "-p", "heli-cosim"]))
+    })?;
+    let instr = st.run("callgrind instruction counts", instructions_per_step)?;
     let (fmpy, nat, floor) = (
         figure(&py, "fmpy_suite_ms")?,
         figure(&native, "native_suite_ms")?,
@@ -393,36 +731,43 @@ fn bench(args: &[String]) -> Res {
     let path = root().join("target/bench/summary.md");
     std::fs::write(&path, &md).map_err(|e| e.to_string())?;
     println!("{md}");
-    eprintln!("xtask: wrote {}", path.display());
+    eprintln!("xtask: wrote {} in {}", path.display(), st.elapsed());
     Ok(())
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let (cmd, rest) = args
-        .split_first()
-        .map_or(("help", &[][..]), |(c, r)| (c.as_str(), r));
-    let r = match cmd {
-        "setup" => setup(true),
-        "fmus" => fmus(),
-        "test" => test(rest),
-        "scenarios" => scenarios(rest),
-        "bench" => bench(rest),
-        "cosim" => setup(false).and_then(|()| fmus()).and_then(|()| {
-            run(cargo()
-                .args(["run", "--release", "--quiet", "-p", "heli-cosim", "--"])
-                .args(rest))
-        }),
-        _ => {
-            eprintln!(
-                "usage: cargo xtask <setup | fmus | test [PYTEST ARGS] | scenarios [ARGS] | cosim [ARGS] | bench [--reps N]>"
-            );
-            return ExitCode::from(if cmd == "help" { 0 } else { 2 });
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
         }
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            return ExitCode::from(2);
+        }
+        Err(e) => {
+            let commands = if e.kind() == clap::error::ErrorKind::InvalidSubcommand {
+                "; commands: setup, fmus, test, scenarios, cosim, bench (cargo xtask --help)"
+            } else {
+                ""
+            };
+            eprintln!("cargo xtask: {}{commands}", cosim_cli::one_line(&e));
+            return ExitCode::from(2);
+        }
+    };
+    let r = match cli.cmd {
+        Cmd::Setup => setup(true),
+        Cmd::Fmus => fmus(),
+        Cmd::Test { pytest } => test(&pytest),
+        Cmd::Scenarios { args } => scenarios(&args),
+        Cmd::Cosim { args } => cosim(&args),
+        Cmd::Bench { reps } => bench(reps),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::Exit(code)) => ExitCode::from(code),
+        Err(Failure::Msg(e)) => {
             eprintln!("xtask: error: {e}");
             ExitCode::FAILURE
         }

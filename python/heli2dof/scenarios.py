@@ -32,7 +32,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("HELI2DOF_FMU_DIR", "target/fmu")),
                    help="folder with Heli2DofPlant.fmu and Heli2DofController.fmu")
     p.add_argument("--scenario-file", type=Path, action="append", default=[],
-                   help="extra TOML layered over scripts/scenarios.toml (add scenarios or override values); repeatable")
+                   help="extra TOML layered over python/heli2dof/scenarios.toml (add scenarios or override values); repeatable")
     p.add_argument("--scenarios", help="comma-separated scenario names (default: all)")
     p.add_argument("--laws", help="comma-separated laws: srasmc,smc (default: both)")
     p.add_argument("--step", type=float, help="communication step size [s] (default 1e-3)")
