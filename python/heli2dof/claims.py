@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from .config import RunSpec
 from .metrics import total_variation, worst
 
 SETTLING_CLAIM_S = 0.8
@@ -13,13 +14,16 @@ ERROR_CLAIM_PCT = 0.4
 OVERSHOOT_ZERO_PCT = 0.1
 SMC_S3_ERROR_CLAIM_PCT = 16.0
 CHATTER_RATIO = 10.0
+# Our reading of the paper's simulations (docs/decisions.md, References): 10-s runs. A claim is
+# judged only on runs that cover them; a shorter run says so instead of passing by default.
+PAPER_RUN_S = 10.0
 
 
 @dataclass
 class Claim:
     text: str
     measured: str
-    verdict: str  # "reproduces" | "does not reproduce" | "partly"
+    verdict: str  # "reproduces" | "does not reproduce" | "partly" | "not evaluated"
     why: str = ""
 
 
@@ -31,104 +35,153 @@ def _per_run(values: dict[tuple[str, str], float], unit: str) -> str:
     return "; ".join(f"{s} {law}: {_fmt(v, unit)}" for (s, law), v in values.items())
 
 
-def evaluate(m: dict[tuple[str, str], dict[str, Any]]) -> list[Claim]:
-    """`m[(scenario, law)]` holds the metrics of the paper's main runs."""
-    claims: list[Claim] = []
-    have = lambda s, law: (s, law) in m  # noqa: E731
+def _disturbed(spec: RunSpec | None) -> bool:
+    return spec is not None and any(float(spec.plant.get(k, 0.0)) != 0.0 for k in ("d_amp_theta", "d_amp_psi"))
 
-    nominal = [(s, law) for s in ("S1", "S2") for law in ("srasmc", "smc") if have(s, law)]
-    if nominal:
-        ts = {k: worst(m[k], "settling_time_5pct_s") for k in nominal}
-        ts2 = {k: worst(m[k], "settling_time_2pct_s") for k in nominal}
-        ok = all(v <= SETTLING_CLAIM_S + SETTLING_TOLERANCE_S for v in ts.values())
-        claims.append(Claim(
-            "S1-S2: both controllers settle in 0.8 s",
-            "; ".join(f"{s} {law}: {_fmt(ts[(s, law)], ' s')} (5 %), {_fmt(ts2[(s, law)], ' s')} (2 %)" for s, law in nominal),
-            "reproduces" if ok else "does not reproduce",
-            "With our 1-s minimum-jerk reference the settling time is set by the reference itself "
+
+def _uncovered(m: dict[tuple[str, str], dict[str, Any]], keys: list[tuple[str, str]]) -> str:
+    """Why these runs cannot support a claim about the paper's simulations, or ''."""
+    short = [f"{s} {law} ({m[(s, law)]['stop_time_s']:g} s)" for s, law in keys if m[(s, law)]["stop_time_s"] < PAPER_RUN_S - 1e-9]
+    if short:
+        return (f"the runs {', '.join(short)} are shorter than the {PAPER_RUN_S:g}-s runs the claim is about; "
+                "run with --stop-time 10 or longer")
+    return ""
+
+
+def evaluate(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec] | None = None) -> list[Claim]:
+    """`m[(scenario, law)]` holds the metrics of the paper's main runs, `specs` their settings
+    (explanations speak of what the runs actually had)."""
+    claims = [_claim(m, specs or {}, text, keys, judge) for text, keys, judge in _CLAIMS]
+    return [c for c in claims if c is not None]
+
+
+def _claim(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], text: str,
+           keys: list[tuple[str, str]], judge: Any) -> Claim | None:
+    have = [k for k in keys if k in m]
+    if not have:
+        return None
+    why = _uncovered(m, have)
+    if why:
+        return Claim(text, "", "not evaluated", why[0].upper() + why[1:] + ".")
+    return judge(m, specs, have)
+
+
+def _settling(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    ts = {k: worst(m[k], "settling_time_5pct_s") for k in keys}
+    ts2 = {k: worst(m[k], "settling_time_2pct_s") for k in keys}
+    ok = all(v <= SETTLING_CLAIM_S + SETTLING_TOLERANCE_S for v in ts.values())
+    mj = all(m[k]["reference"] == "minimum_jerk" and abs(m[k]["ref_duration_s"] - 1.0) < 1e-12 for k in keys)
+    note = ("With our 1-s minimum-jerk reference the settling time is set by the reference itself "
             "(it enters the 5 % band at 0.78 s); the paper does not state its reference, so this "
-            "agreement is by construction, not evidence." if ok else
-            "A controller stays outside the 5 % band longer than 0.85 s.",
-        ))
-        err = {k: worst(m[k], "max_error_after_move_pct") for k in nominal}
-        ok = all(v < ERROR_CLAIM_PCT for v in err.values())
-        claims.append(Claim(
-            "S1-S2: tracking error < 0.4 %",
-            _per_run(err, " %"),
-            "reproduces" if ok else "does not reproduce",
-            "" if ok else "The largest error after the move exceeds 0.4 % of the move amplitude.",
-        ))
-        ov = {k: worst(m[k], "overshoot_pct") for k in nominal}
-        ok = all(v < OVERSHOOT_ZERO_PCT for v in ov.values())
-        claims.append(Claim(
-            "S1-S2: zero overshoot",
-            _per_run(ov, " %"),
-            "reproduces" if ok else "does not reproduce",
-            "" if ok else "Above {:g} % in {}. The figure is the largest excursion beyond the target after it is first "
-            "reached, so under the S2 disturbance it is the disturbance ripple (the same size as the tracking "
-            "error), not a transient overshoot; without disturbance the overshoot is {}.".format(
-                OVERSHOOT_ZERO_PCT,
-                ", ".join(f"{s} {law} ({ov[(s, law)]:.3g} %)" for s, law in nominal if ov[(s, law)] >= OVERSHOOT_ZERO_PCT),
-                "zero" if all(ov[k] < OVERSHOOT_ZERO_PCT for k in nominal if k[0] == "S1") else "also non-zero"),
-        ))
+            "agreement is by construction, not evidence.") if mj else ""
+    return Claim(
+        "S1-S2: both controllers settle in 0.8 s",
+        "; ".join(f"{s} {law}: {_fmt(ts[(s, law)], ' s')} (5 %), {_fmt(ts2[(s, law)], ' s')} (2 %)" for s, law in keys),
+        "reproduces" if ok else "does not reproduce",
+        note if ok else "Outside the 5 % band after 0.85 s in " + ", ".join(
+            f"{s} {law}" for (s, law), v in ts.items() if v > SETTLING_CLAIM_S + SETTLING_TOLERANCE_S) + ".",
+    )
 
-    if have("S3", "srasmc"):
-        e = worst(m[("S3", "srasmc")], "max_error_after_move_pct")
-        ts = worst(m[("S3", "srasmc")], "settling_time_5pct_s")
-        ok = e < ERROR_CLAIM_PCT and ts <= SETTLING_CLAIM_S + SETTLING_TOLERANCE_S
-        claims.append(Claim(
-            "S3: SRASMC keeps its nominal performance",
-            f"max error after the move {_fmt(e, ' %')}, settling (5 %) {_fmt(ts, ' s')}",
-            "reproduces" if ok else "does not reproduce",
-            "" if ok else "SRASMC's error or settling time under parameter variation is outside the nominal bounds.",
-        ))
-    if have("S3", "smc"):
-        mt = m[("S3", "smc")]
-        e = worst(mt, "max_error_after_move_pct")
-        et, ep = mt["theta"]["final_error_pct"], mt["psi"]["final_error_pct"]
-        ok = e > SMC_S3_ERROR_CLAIM_PCT
-        degraded = e > 5 * ERROR_CLAIM_PCT
-        claims.append(Claim(
-            "S3: SMC degrades significantly, tracking error > 16 %",
-            f"max error after the move {_fmt(e, ' %')} (final: pitch {et:.3g} %, yaw {ep:.3g} %)",
-            "reproduces" if ok else ("partly" if degraded else "does not reproduce"),
-            "" if ok else
-            "SMC does degrade (a steady pitch offset), but below 16 %: the offset comes from the "
-            "0.4x smaller real control gain against the unchanged gravity term, so it is roughly a "
-            "fixed angle and its size relative to the reference depends on the reference amplitude "
-            "(0.3 rad here), which the paper does not state.",
-        ))
-    if have("S4", "srasmc"):
-        mt = m[("S4", "srasmc")]
-        e = worst(mt, "max_error_after_move_pct")
-        ok = mt["bounded"] and e < ERROR_CLAIM_PCT
-        claims.append(Claim(
-            "S4: SRASMC preserves stability and performance",
-            f"bounded: {mt['bounded']}, max error after the move {_fmt(e, ' %')}",
-            "reproduces" if ok else ("partly" if mt["bounded"] else "does not reproduce"),
-            "" if ok else "SRASMC stays bounded but its error exceeds the nominal 0.4 % bound under parameter variation plus disturbance.",
-        ))
-    if have("S4", "smc"):
-        mt = m[("S4", "smc")]
-        e = worst(mt, "max_error_after_move_pct")
-        unstable = not mt["bounded"]
-        claims.append(Claim(
-            "S4: SMC becomes unstable",
-            f"bounded: {mt['bounded']}, max error after the move {_fmt(e, ' %')}",
-            "reproduces" if unstable else "does not reproduce",
-            "" if unstable else
-            "SMC stays bounded and keeps tracking with a steady offset: eta = 1 exceeds the "
-            "disturbance bound 0.75 and the switching term plus K s dominate the model error of "
-            "this plant at these amplitudes; nothing in eq. (4) with +-24 V makes it diverge here.",
-        ))
-    scen = [s for s in ("S1", "S2", "S3", "S4") if have(s, "srasmc") and have(s, "smc")]
-    if scen:
-        ratios = {s: total_variation(m[(s, "smc")]) / max(total_variation(m[(s, "srasmc")]), 1e-12) for s in scen}
-        ok = all(r >= CHATTER_RATIO for r in ratios.values())
-        claims.append(Claim(
-            "All scenarios: SRASMC control is smooth, SMC chatters",
-            "total variation of V, SMC / SRASMC: " + "; ".join(f"{s} {r:.0f}x" for s, r in ratios.items()),
-            "reproduces" if ok else "does not reproduce",
-            "" if ok else f"SMC's total variation is less than {CHATTER_RATIO:.0f}x SRASMC's in some scenario.",
-        ))
-    return claims
+
+def _error(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    err = {k: worst(m[k], "max_error_after_move_pct") for k in keys}
+    ok = all(v < ERROR_CLAIM_PCT for v in err.values())
+    return Claim("S1-S2: tracking error < 0.4 %", _per_run(err, " %"), "reproduces" if ok else "does not reproduce",
+                 "" if ok else "The largest error after the move exceeds 0.4 % of the move amplitude in " + ", ".join(
+                     f"{s} {law}" for (s, law), v in err.items() if v >= ERROR_CLAIM_PCT) + ".")
+
+
+def _overshoot(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    ov = {k: worst(m[k], "overshoot_pct") for k in keys}
+    ok = all(v < OVERSHOOT_ZERO_PCT for v in ov.values())
+    if ok:
+        return Claim("S1-S2: zero overshoot", _per_run(ov, " %"), "reproduces")
+    over = [k for k in keys if ov[k] >= OVERSHOOT_ZERO_PCT]
+    parts = []
+    ripple = [k for k in over if _disturbed(specs.get(k))]
+    transient = [k for k in over if not _disturbed(specs.get(k))]
+    if ripple:
+        parts.append(", ".join(f"{s} {law} ({ov[(s, law)]:.3g} %)" for s, law in ripple) + ": these runs have the "
+                     "sinusoidal disturbance, and the figure (the largest excursion beyond the target after it is first "
+                     "reached) is its ripple, the same size as the tracking error, not a transient overshoot")
+    if transient:
+        parts.append(", ".join(f"{s} {law} ({ov[(s, law)]:.3g} %, {m[(s, law)]['reference']} reference)" for s, law in transient)
+                     + ": no disturbance, so this is a real overshoot of the move")
+    return Claim("S1-S2: zero overshoot", _per_run(ov, " %"), "does not reproduce",
+                 f"Above {OVERSHOOT_ZERO_PCT:g} % in " + "; ".join(parts) + ".")
+
+
+def _s3_srasmc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    e = worst(m[keys[0]], "max_error_after_move_pct")
+    ts = worst(m[keys[0]], "settling_time_5pct_s")
+    ok = e < ERROR_CLAIM_PCT and ts <= SETTLING_CLAIM_S + SETTLING_TOLERANCE_S
+    return Claim("S3: SRASMC keeps its nominal performance", f"max error after the move {_fmt(e, ' %')}, settling (5 %) {_fmt(ts, ' s')}",
+                 "reproduces" if ok else "does not reproduce",
+                 "" if ok else "SRASMC's error or settling time under parameter variation is outside the nominal bounds.")
+
+
+def _s3_smc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    mt = m[keys[0]]
+    e = worst(mt, "max_error_after_move_pct")
+    et, ep = mt["theta"]["final_error_pct"], mt["psi"]["final_error_pct"]
+    ok = e > SMC_S3_ERROR_CLAIM_PCT
+    degraded = e > 5 * ERROR_CLAIM_PCT
+    why = "" if ok else (
+        "SMC does degrade (a steady pitch offset), but below 16 %: the offset comes from the smaller real "
+        "control gain (thrust gains x0.8 over doubled inertias) against the unchanged gravity term, so it is "
+        "roughly a fixed angle and its size relative to the reference depends on the reference amplitude "
+        f"({mt['theta_target']:g} rad pitch here), which the paper does not state." if degraded else
+        "SMC keeps tracking within 5x the nominal bound under the parameter variation of these runs.")
+    return Claim("S3: SMC degrades significantly, tracking error > 16 %",
+                 f"max error after the move {_fmt(e, ' %')} (final: pitch {et:.3g} %, yaw {ep:.3g} %)",
+                 "reproduces" if ok else ("partly" if degraded else "does not reproduce"), why)
+
+
+def _s4_srasmc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    mt = m[keys[0]]
+    e = worst(mt, "max_error_after_move_pct")
+    ok = mt["bounded"] and e < ERROR_CLAIM_PCT
+    return Claim("S4: SRASMC preserves stability and performance", f"bounded: {mt['bounded']}, max error after the move {_fmt(e, ' %')}",
+                 "reproduces" if ok else ("partly" if mt["bounded"] else "does not reproduce"),
+                 "" if ok else ("SRASMC stays bounded but its error exceeds the nominal 0.4 % bound under parameter variation "
+                                "plus disturbance." if mt["bounded"] else "SRASMC leaves the bounded range in S4."))
+
+
+def _s4_smc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    mt = m[keys[0]]
+    e = worst(mt, "max_error_after_move_pct")
+    unstable = not mt["bounded"]
+    spec = specs.get(keys[0])
+    eta = float(spec.controller.get("eta", 1.0)) if spec else 1.0
+    d = max(abs(float(spec.plant.get(k, 0.0))) for k in ("d_amp_theta", "d_amp_psi")) if spec else 0.0
+    return Claim("S4: SMC becomes unstable", f"bounded: {mt['bounded']}, max error after the move {_fmt(e, ' %')}",
+                 "reproduces" if unstable else "does not reproduce",
+                 "" if unstable else
+                 f"SMC stays bounded and keeps tracking with a steady offset: eta = {eta:g} "
+                 f"{'exceeds' if eta > d else 'does not exceed'} the disturbance amplitude {d:g} rad/s2, and the "
+                 "switching term plus K s dominate the model error of this plant at these amplitudes; nothing in "
+                 "eq. (4) with the +-24 V limit makes it diverge here.")
+
+
+def _chatter(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    scen = [s for s in ("S1", "S2", "S3", "S4") if (s, "srasmc") in keys and (s, "smc") in keys]
+    ratios = {s: total_variation(m[(s, "smc")]) / max(total_variation(m[(s, "srasmc")]), 1e-12) for s in scen}
+    ok = bool(ratios) and all(r >= CHATTER_RATIO for r in ratios.values())
+    return Claim("All scenarios: SRASMC control is smooth, SMC chatters",
+                 "total variation of V, SMC / SRASMC: " + "; ".join(f"{s} {r:.0f}x" for s, r in ratios.items()),
+                 "reproduces" if ok else "does not reproduce",
+                 "" if ok else f"SMC's total variation is less than {CHATTER_RATIO:.0f}x SRASMC's in some scenario.")
+
+
+_NOMINAL = [(s, law) for s in ("S1", "S2") for law in ("srasmc", "smc")]
+_CLAIMS: list[tuple[str, list[tuple[str, str]], Any]] = [
+    ("S1-S2: both controllers settle in 0.8 s", _NOMINAL, _settling),
+    ("S1-S2: tracking error < 0.4 %", _NOMINAL, _error),
+    ("S1-S2: zero overshoot", _NOMINAL, _overshoot),
+    ("S3: SRASMC keeps its nominal performance", [("S3", "srasmc")], _s3_srasmc),
+    ("S3: SMC degrades significantly, tracking error > 16 %", [("S3", "smc")], _s3_smc),
+    ("S4: SRASMC preserves stability and performance", [("S4", "srasmc")], _s4_srasmc),
+    ("S4: SMC becomes unstable", [("S4", "smc")], _s4_smc),
+    ("All scenarios: SRASMC control is smooth, SMC chatters",
+     [(s, law) for s in ("S1", "S2", "S3", "S4") for law in ("srasmc", "smc")], _chatter),
+]

@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .validate import TABLE_KEYS, Catalogue, UsageError, nearest
+
 LAWS = ("srasmc", "smc")
 
 
@@ -56,20 +58,38 @@ def parse_value(text: str) -> Any:
         return text
 
 
-def apply_overrides(data: dict[str, Any], sets: list[str]) -> dict[str, Any]:
+def apply_overrides(data: dict[str, Any], sets: list[str], cat: Catalogue) -> dict[str, Any]:
     """`--set plant.m=2.15`, `--set controller.K_theta=30`, `--set plant_scale.Jp=1.5`,
-    `--set step=5e-4`: applied to the defaults, so to every scenario and variant."""
+    `--set step=5e-4`: checked against the FMUs, then applied to the defaults and so to every
+    scenario and variant (a value on the command line wins over the scenarios' own settings)."""
     out = copy.deepcopy(data)
     for s in sets:
-        key, sep, value = s.partition("=")
-        if not sep:
-            raise ValueError(f"--set {s!r}: expected KEY=VALUE")
+        key, sep, text = s.partition("=")
+        where = f"--set {s}"
+        if not sep or not key.strip():
+            raise UsageError(f"{where}: expected KEY=VALUE")
         parts = key.strip().split(".")
+        value = parse_value(text.strip())
+        if len(parts) == 1:
+            if parts[0] == "laws":
+                raise UsageError(f"{where}: the laws are chosen with --laws")
+            if parts[0] not in ("step", "stop_time"):
+                raise UsageError(f"{where}: unknown key {parts[0]!r}{nearest(parts[0], ('step', 'stop_time'))}; allowed: "
+                                 "step, stop_time, plant.NAME, plant_scale.NAME, controller.NAME")
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise UsageError(f"{where}: {parts[0]} must be a number of seconds, got {text.strip()!r}")
+        elif len(parts) == 2:
+            table, name = parts
+            if table not in TABLE_KEYS:
+                raise UsageError(f"{where}: unknown table {table!r}{nearest(table, TABLE_KEYS)}; allowed: "
+                                 "plant.NAME, plant_scale.NAME, controller.NAME")
+            cat.check_table("--set " + table, table, {name: value})
+        else:
+            raise UsageError(f"{where}: expected KEY or TABLE.NAME before '=', got {key.strip()!r}")
         node = out.setdefault("defaults", {})
         for p in parts[:-1]:
             node = node.setdefault(p, {})
-        node[parts[-1]] = parse_value(value.strip())
-        # A value set on the command line wins over the scenarios' own settings too.
+        node[parts[-1]] = value
         for section in ("scenario", "variant"):
             for entry in out.get(section, {}).values():
                 n = entry
@@ -79,7 +99,7 @@ def apply_overrides(data: dict[str, Any], sets: list[str]) -> dict[str, Any]:
                     n = n[p]
                 else:
                     if parts[-1] in n:
-                        n[parts[-1]] = parse_value(value.strip())
+                        n[parts[-1]] = value
     return out
 
 
@@ -88,19 +108,10 @@ def runs(data: dict[str, Any], scenarios: list[str] | None, laws: list[str] | No
     defaults = data.get("defaults", {})
     all_scen = data.get("scenario", {})
     chosen = scenarios or list(all_scen)
-    unknown = [s for s in chosen if s not in all_scen]
-    if unknown:
-        raise ValueError(f"unknown scenario(s) {unknown}; defined: {list(all_scen)}")
-    bad_laws = [law for law in (laws or []) if law not in LAWS]
-    if bad_laws:
-        raise ValueError(f"unknown law(s) {bad_laws}; choose from {LAWS}")
     var_items: list[tuple[str, dict[str, Any]]] = [("", {})]
     if variants:
         all_var = data.get("variant", {})
         names = variant_names if variant_names is not None else list(all_var)
-        missing = [v for v in names if v not in all_var]
-        if missing:
-            raise ValueError(f"unknown variant(s) {missing}; defined: {list(all_var)}")
         var_items += [(n, all_var[n]) for n in names]
     out: list[RunSpec] = []
     for vname, var in var_items:

@@ -1,73 +1,114 @@
-"""An FMI cross-check style reference set: per FMU, the inputs it received in one run and the
-outputs it produced, so a tool vendor can replay the FMU alone and compare.
+"""A reference set laid out and made the way the FMI Cross-Check rules ask, so that a
+cross-check importer (fmpy's `python -m fmpy.cross_check --simulate`, or any tool vendor's) can
+replay each FMU alone and compare:
 
-Layout (per FMU): <id>/<id>_in.csv, <id>_ref.csv, <id>_ref.opt, ReadMe.txt. CSV rules of the
-cross-check repository: quoted header names equal to the variable names, first column "time",
-no units row, one row per communication point."""
+    crosscheck/fmus/2.0/cs/linux64/<tool>/<version>/<model>/
+        <model>.fmu  <model>_in.csv  <model>_ref.csv  <model>_ref.opt  ReadMe.txt
+
+The rules, and how they are met:
+- The FMU runs at its *default* start values: the set is recorded from a closed loop of both FMUs
+  with nothing set but the law the controller defaults to (the paper's scenario 1, SRASMC).
+- `_in.csv` has every input of the FMU (the disturbance and reference inputs too, at 0), the value
+  it received at each communication point in the closed loop.
+- `_ref.csv` has the outputs the FMU gives when driven the way cross-check importers drive it: the
+  row-k inputs set at t_k and held over the step, the outputs read at the end of the step, before
+  the next row's inputs are set (row 0 at the start). For the plant (no direct feedthrough) these
+  are the closed loop's values; for the controller, whose voltages depend directly on the
+  measurement, they are the output at t_k+1 for the measurement of t_k.
+- Files below 1 MB (FMUs below 10 MB), CSV headers quoted variable names, time first.
+- An importer steps a Co-Simulation FMU at the model description's DefaultExperiment stepSize
+  (1 ms) and, like fmpy, doubles it while a run would have more than 1000 steps: the set therefore
+  covers 1 s (the whole move), 1000 steps of exactly the recording's 1 ms.
+"""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 
-from .cosim import CONTROLLER_OUT, MEASURED, PLANT_ID, CONTROLLER_ID, RunResult
+from .config import RunSpec
+from .cosim import CONTROLLER_ID, PLANT_ID, RunResult, simulate
 from .fmu import Slave
-from .output import read_csv, write_csv
+from .output import Staging, read_csv, write_csv
 
-SETS = {
-    PLANT_ID: (["Vp", "Vy"], MEASURED),
-    CONTROLLER_ID: (MEASURED, CONTROLLER_OUT),
+TOOL = "heli2dof-fmus"
+STOP_TIME = 1.0
+STEP = 1e-3
+OUTPUTS = {
+    PLANT_ID: ["theta", "psi", "dtheta", "dpsi"],
+    CONTROLLER_ID: ["Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d"],
 }
 
-README = """{id}: reference results for importer testing
-Source run: scenario {scen}, law {law} (Heli2DOF FMUs, fmpy master, fixed step {h:g} s).
-{id}_in.csv   inputs the FMU received at each communication point (held over the step)
-{id}_ref.csv  outputs read at each communication point, after setting that row's inputs
+README = """{id}: reference results for importer testing (FMI Cross-Check layout)
+Recorded by the Heli2DOF FMUs' own co-simulation master: both FMUs coupled, every parameter at
+its default start value (the paper's scenario 1 with SRASMC), fixed step {h:g} s, {stop:g} s.
+{id}_in.csv   every input of the FMU at each communication point (held over the step)
+{id}_ref.csv  the outputs at each communication point, read at the end of the step that
+              started from the previous row's inputs (before this row's inputs are set)
 {id}_ref.opt  StartTime, StopTime, StepSize, RelTol
-Start values / parameters that differ from the model description: {params}
-Replay: instantiate, setupExperiment(0, {stop:g}), set the parameters above in
-initialization mode, then for each row: set inputs, get outputs, compare, doStep(t, StepSize).
+Replay: instantiate, setupExperiment(0, {stop:g}), enter and exit initialization mode with
+nothing set; get the outputs (row 0); then for each row k: set its inputs, doStep(t_k, StepSize),
+get the outputs (row k+1).
 """
 
 
-def write(dest: Path, r: RunResult, plant_params: dict[str, float]) -> None:
-    c = r.columns
-    for fmu, (ins, outs) in SETS.items():
-        d = dest / fmu
-        d.mkdir(parents=True, exist_ok=True)
-        # Signal names as the FMU itself calls them.
-        in_cols = {"time": c["time"], **{n: c[n] for n in ins}}
-        write_csv(d / f"{fmu}_in.csv", in_cols, ["time", *ins], quoted=True)
-        write_csv(d / f"{fmu}_ref.csv", {"time": c["time"], **{n: c[n] for n in outs}}, ["time", *outs], quoted=True)
-        h = float(c["time"][1] - c["time"][0])
-        (d / f"{fmu}_ref.opt").write_text(
-            f"StartTime, 0.0\nStopTime, {float(c['time'][-1])!r}\nStepSize, {h!r}\nRelTol, 1e-10\n")
-        params = plant_params if fmu == PLANT_ID else {"law": r.spec.law, **r.spec.controller}
-        (d / "ReadMe.txt").write_text(README.format(id=fmu, scen=r.spec.scenario, law=r.spec.law, h=h,
-                                                   stop=float(c["time"][-1]), params=params or "none"))
+def model_dir(root: Path, fmu_id: str, version: str) -> Path:
+    return root / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / fmu_id
 
 
-def replay(fmu_path: Path, folder: Path, params: dict[str, object]) -> float:
-    """Replay <id>_in.csv into the FMU alone; return the largest |output - reference|."""
-    fmu_id = fmu_path.stem
-    in_names, inp = read_csv(folder / f"{fmu_id}_in.csv")
-    out_names, ref = read_csv(folder / f"{fmu_id}_ref.csv")
-    opt = dict(line.split(",", 1) for line in (folder / f"{fmu_id}_ref.opt").read_text().splitlines())
-    stop = float(opt["StopTime"])
-    with Slave(fmu_path, "replay") as s:
+def defaults_run(fmu_dir: Path) -> RunResult:
+    spec = RunSpec(scenario="defaults", variant="", law="srasmc", title="defaults", step=STEP, stop_time=STOP_TIME)
+    return simulate(spec, fmu_dir)
+
+
+def reference_outputs(fmu_path: Path, in_names: list[str], inp: np.ndarray, out_names: list[str]) -> np.ndarray:
+    """The FMU alone, at its defaults, driven by `inp` as cross-check importers drive it."""
+    stop = float(inp[-1, 0])
+    ref = np.empty((len(inp), len(out_names)))
+    with Slave(fmu_path, "crosscheck") as s:
         s.instantiate()
         s.setup(0.0, stop)
         s.enter_init()
-        s.set(dict(params))
         s.exit_init()
-        in_vr = s.vrs(in_names[1:])
-        out_vr = s.vrs(out_names[1:])
-        worst = 0.0
-        for k in range(len(inp)):
+        in_vr, out_vr = s.vrs(in_names), s.vrs(out_names)
+        ref[0] = s.get_real(out_vr)
+        for k in range(len(inp) - 1):
             s.set_real(in_vr, inp[k, 1:])
-            got = np.array(s.get_real(out_vr))
-            worst = max(worst, float(np.max(np.abs(got - ref[k, 1:]))))
-            if k + 1 < len(inp):
-                s.do_step(float(inp[k, 0]), float(inp[k + 1, 0] - inp[k, 0]))
-    return worst
+            s.do_step(float(inp[k, 0]), float(inp[k + 1, 0] - inp[k, 0]))
+            ref[k + 1] = s.get_real(out_vr)
+    return ref
+
+
+def write(st: Staging, fmu_dir: Path) -> None:
+    """The set for both FMUs under `crosscheck/` of the staging folder."""
+    r = defaults_run(fmu_dir)
+    c = r.columns
+    n = len(c["time"])
+    for fmu_id in (PLANT_ID, CONTROLLER_ID):
+        with Slave(fmu_dir / f"{fmu_id}.fmu", "crosscheck") as s:
+            inputs = [v.name for v in s.md.modelVariables if v.causality == "input"]
+            version = s.md.version or "0"
+        rel = model_dir(Path("crosscheck"), fmu_id, version)
+        # Inputs the master does not drive are at their start value, 0, throughout.
+        ins = {"time": c["time"], **{k: c[k] if k in c else np.zeros(n) for k in inputs}}
+        write_csv(st.path(str(rel / f"{fmu_id}_in.csv")), ins, ["time", *inputs], quoted=True)
+        inp = np.column_stack([ins[k] for k in ["time", *inputs]])
+        ref = reference_outputs(fmu_dir / f"{fmu_id}.fmu", inputs, inp, OUTPUTS[fmu_id])
+        outs = {"time": c["time"], **{k: ref[:, i] for i, k in enumerate(OUTPUTS[fmu_id])}}
+        write_csv(st.path(str(rel / f"{fmu_id}_ref.csv")), outs, ["time", *OUTPUTS[fmu_id]], quoted=True)
+        st.path(str(rel / f"{fmu_id}_ref.opt")).write_text(
+            f"StartTime, 0.0\nStopTime, {STOP_TIME!r}\nStepSize, {STEP!r}\nRelTol, 1e-10\n")
+        st.path(str(rel / "ReadMe.txt")).write_text(README.format(id=fmu_id, h=STEP, stop=STOP_TIME))
+        shutil.copyfile(fmu_dir / f"{fmu_id}.fmu", st.path(str(rel / f"{fmu_id}.fmu")))
+
+
+def replay(fmu_path: Path, folder: Path) -> float:
+    """Replay <id>_in.csv into the FMU alone, at its defaults, the cross-check way; return the
+    largest |output - reference| (0.0: the set is exactly what the FMU computes)."""
+    fmu_id = fmu_path.stem
+    in_names, inp = read_csv(folder / f"{fmu_id}_in.csv")
+    out_names, ref = read_csv(folder / f"{fmu_id}_ref.csv")
+    got = reference_outputs(fmu_path, in_names[1:], inp, out_names[1:])
+    return float(np.max(np.abs(got - ref[:, 1:])))

@@ -11,11 +11,43 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from .cosim import RunResult  # noqa: E402
 
+import numpy as np  # noqa: E402
+
+# One look per controller in every figure: SMC red and thin, SRASMC as printed blue; the SRASMC
+# variants of "beyond the paper" each their own colour, dashed.
 STYLE = {"srasmc": dict(color="tab:blue", lw=1.4, label="SRASMC", zorder=3),
          "smc": dict(color="tab:red", lw=0.6, alpha=0.75, label="SMC", zorder=2)}
+VARIANT_STYLE = {
+    "SMC": STYLE["smc"],
+    "SRASMC as printed": {**STYLE["srasmc"], "label": "SRASMC as printed"},
+    "SRASMC transposed": dict(color="tab:green", lw=1.1, ls="--", label="SRASMC transposed", zorder=3),
+    "SRASMC freeze": dict(color="tab:purple", lw=1.1, ls="--", label="SRASMC freeze", zorder=3),
+    "SRASMC transposed+freeze": dict(color="tab:orange", lw=1.1, ls="-.", label="SRASMC transposed+freeze", zorder=3),
+}
+# The output axes show the reference's range with this much margin (of the move) either side;
+# a run that leaves it is marked where and when it does.
+MARGIN = 0.6
 
 
 ROWS = [("theta", "Vp", r"pitch $\theta$ [rad]", r"$V_p$ [V]"), ("psi", "Vy", r"yaw $\psi$ [rad]", r"$V_y$ [V]")]
+
+
+def _window(desired: np.ndarray) -> tuple[float, float]:
+    lo, hi = float(np.min(desired)), float(np.max(desired))
+    span = max(hi - lo, 0.1)
+    return lo - MARGIN * span, hi + MARGIN * span
+
+
+def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, float], style: dict) -> None:
+    """Mark where a run leaves the output window (diverges), with the time."""
+    outside = np.flatnonzero(~((x >= window[0]) & (x <= window[1])))
+    if outside.size == 0:
+        return
+    k = int(outside[0])
+    y = window[1] if (not np.isfinite(x[k]) or x[k] > window[1]) else window[0]
+    a.plot([t[k]], [y], marker="X", ms=9, color=style.get("color", "k"), zorder=6, clip_on=False)
+    a.annotate(f"leaves at {t[k]:.2f} s", (t[k], y), textcoords="offset points", xytext=(6, -12 if y == window[1] else 6),
+               fontsize=7, color=style.get("color", "k"))
 
 
 def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, title: str, path: Path,
@@ -25,10 +57,13 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
     t = desired.columns["time"]
     for row, (x, u, xl, ul) in enumerate(ROWS):
         a, b = ax[row, 0], ax[row, 1]
+        window = _window(desired.columns[f"{x}_d"])
         a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=4)
         for run, style in curves:
             a.plot(t, run.columns[x], **style)
+            _mark_exit(a, t, run.columns[x], window, style)
             b.plot(t, run.columns[u], **{**style, **(voltage_style or {})})
+        a.set_ylim(*window)
         a.set_ylabel(xl)
         b.set_ylabel(ul)
         for axis in (a, b):
@@ -52,8 +87,39 @@ def scenario_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
 
 def comparison_figure(runs: list[tuple[str, RunResult]], title: str, path: Path) -> None:
     """Outputs and voltages of several variants of one scenario (for 'beyond the paper')."""
-    curves = [(r, dict(lw=1.0, label=label)) for label, r in runs]
+    curves = [(r, VARIANT_STYLE.get(label, dict(lw=1.0, label=label))) for label, r in runs]
     _paper_layout(curves, runs[0][1], title, path, voltage_style=dict(lw=0.6, alpha=0.6))
+
+
+def errors_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
+    """What a reader of an SMC paper looks at next: the sliding variables s and the tracking
+    errors e = x - x_d of both laws, on a linear scale and as |e| on a log scale."""
+    fig, ax = plt.subplots(2, 3, figsize=(15, 7), sharex=True)
+    for row, ch, name in ((0, "theta", r"\theta"), (1, "psi", r"\psi")):
+        for law in ("smc", "srasmc"):
+            if law not in runs:
+                continue
+            c = runs[law].columns
+            t = c["time"]
+            st = STYLE[law]
+            ax[row, 0].plot(t, c[f"s_{ch}"], **st)
+            ax[row, 1].plot(t, c[f"e_{ch}"], **st)
+            ax[row, 2].semilogy(t, np.maximum(np.abs(c[f"e_{ch}"]), 1e-12), **st)
+        ax[row, 0].set_ylabel(rf"$s_{name}$ [rad/s]")
+        ax[row, 1].set_ylabel(rf"$e_{name}$ [rad]")
+        ax[row, 2].set_ylabel(rf"$|e_{name}|$ [rad]")
+        for a in ax[row]:
+            a.grid(True, alpha=0.3)
+            a.legend(loc="best", fontsize=7)
+    ax[0, 0].set_title("sliding variable s = c e + de/dt")
+    ax[0, 1].set_title("tracking error e = x - x_d")
+    ax[0, 2].set_title("|e| (log scale)")
+    for a in ax[1]:
+        a.set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def estimates_figure(r: RunResult, path: Path) -> None:

@@ -134,7 +134,7 @@ class Slave:
     def set_real(self, vrs: list[int], values: Sequence[float]) -> None:
         self.call("fmi2SetReal", self._fmu.setReal, vrs, list(values))
 
-    def setup(self, start: float, stop: float) -> None:
+    def setup(self, start: float, stop: float | None) -> None:
         self.time = start
         self.call("fmi2SetupExperiment", self._fmu.setupExperiment, startTime=start, stopTime=stop)
 

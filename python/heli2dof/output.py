@@ -42,11 +42,11 @@ class Staging:
             shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def write_csv(path: Path, columns: dict[str, np.ndarray], names: list[str], quoted: bool = False) -> None:
-    """Full-precision CSV (17 significant digits: values read back bit-identically)."""
+def write_csv(path: Path, columns: dict[str, np.ndarray], names: list[str], quoted: bool = False, digits: int = 17) -> None:
+    """CSV with `digits` significant digits (17: values read back bit-identically)."""
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     header = ",".join(f'"{n}"' if quoted else n for n in names)
-    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.17g")
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt=f"%.{digits}g")
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:

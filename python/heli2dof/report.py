@@ -35,6 +35,20 @@ def metrics_table(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
+def references_text(main: list[dict[str, Any]]) -> str:
+    """What the main runs actually tracked, in words."""
+    kinds = sorted({(m["reference"], m["ref_duration_s"], m["theta_target"], m["psi_target"]) for m in main})
+    words = []
+    for kind, dur, th, ps in kinds:
+        if kind == "minimum_jerk":
+            words.append(f"{dur:g}-s minimum-jerk moves from 0 to theta_d = {th:g} rad and psi_d = {ps:g} rad")
+        elif kind == "step":
+            words.append(f"steps from 0 to theta_d = {th:g} rad and psi_d = {ps:g} rad")
+        else:
+            words.append(f"{kind} references")
+    return "; ".join(words) or "none"
+
+
 def claims_table(claims: list[Claim]) -> list[str]:
     out = ["| claim (section 4) | measured | verdict | why not |", "|---|---|---|---|"]
     for c in claims:
@@ -64,8 +78,7 @@ def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Cla
         "AERO hardware values; we use them as printed), RK4 inside each step with inputs held.",
         "- Scenario 3/4 plant: m, Jp, Jy x2 and Kpy, Kpp, Kyp, Kyy x0.8; the controller keeps the nominal model. "
         "Disturbance d_theta = d_psi = 0.75 sin(2.5 t) rad/s^2, evaluated continuously inside the plant.",
-        "- References (not stated in the paper): 1-s minimum-jerk moves from 0 to theta_d = 0.3 rad and "
-        "psi_d = 0.5 rad starting at t = 0.",
+        f"- References (not stated in the paper; docs/decisions.md): {references_text(main)}.",
         f"- Co-simulation: fixed communication step {step:g} s, {stop:g} s runs; the controller reads the "
         "measurement at each point (direct feedthrough) and holds its output over the step (zero-order hold).",
         "- Saturation: the controller clamps to +-24 V and adapts with the clamped output; the plant clamps too.",
@@ -86,8 +99,9 @@ def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Cla
         "",
     ]
     for s in sorted({m["scenario"] for m in main}):
-        if s in figures:
-            lines += [f"![{s}]({figures[s]})", ""]
+        for key in (s, f"errors_{s}"):
+            if key in figures:
+                lines += [f"![{key}]({figures[key]})", ""]
     variants = [m for m in metrics if m["variant"]]
     if variants:
         lines += [

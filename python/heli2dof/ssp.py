@@ -1,6 +1,12 @@
-"""HeliClosedLoop.ssp: both FMUs, their connections, parameter sets for the four scenarios and a
-default experiment, with the org.openmodelica annotation that makes OMSimulator pick its
-fixed-step master (it refuses an SSP without one)."""
+"""HeliClosedLoop.ssp: both FMUs, their connections, parameter sets for the four scenarios and both
+laws, a default experiment, and the org.openmodelica annotation that makes OMSimulator pick its
+fixed-step master (it refuses an SSP without one).
+
+Every component input has a source: the feedback signals come from the other FMU, and the
+inputs the closed loop does not use (the plant's external disturbance `d_theta`, `d_psi`, the
+controller's external reference `*_ref`) come from inputs of the system itself, which stay 0
+unless the user drives them. An SSP master therefore never has to guess a value for an
+unconnected input (fmpy's, given one, wires it to whatever connection it resolved last)."""
 
 from __future__ import annotations
 
@@ -9,8 +15,10 @@ from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
+from fmpy import read_model_description
+
+from .config import runs
 from .cosim import CONTROLLER_ID, MEASURED, PLANT_ID
-from .fmu import Slave
 
 NS = (
     'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
@@ -18,49 +26,79 @@ NS = (
     'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
     'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"'
 )
-CONNECTIONS = [("plant", n, "controller", n) for n in MEASURED] + [("controller", n, "plant", n) for n in ("Vp", "Vy")]
+FEEDBACK = [("plant", n, "controller", n) for n in MEASURED] + [("controller", n, "plant", n) for n in ("Vp", "Vy")]
+COMPONENTS = (("plant", PLANT_ID), ("controller", CONTROLLER_ID))
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
-def _connectors(slave: Slave) -> str:
-    out = []
-    for v in slave.md.modelVariables:
-        if v.causality in ("input", "output"):
-            out.append(f'<ssd:Connector name={quoteattr(v.name)} kind="{v.causality}"><ssc:Real unit={quoteattr(v.unit or "1")}/></ssd:Connector>')
-    return "\n          ".join(out)
+def _unit(v: Any) -> str | None:
+    return v.unit or (v.declaredType.unit if v.declaredType is not None else None)
 
 
-def parameter_set(name: str, values: dict[str, float]) -> str:
-    params = "\n    ".join(
-        f'<ssv:Parameter name={quoteattr(k)}><ssv:Real value="{v!r}"/></ssv:Parameter>' for k, v in values.items()
-    )
-    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet {NS} version="1.0" name={quoteattr(name)}>\n'
-            f"  <ssv:Parameters>\n    {params}\n  </ssv:Parameters>\n</ssv:ParameterSet>\n")
+def system_inputs(mds: dict[str, Any]) -> list[tuple[str, str, str | None]]:
+    """(component, input, unit) for every component input that no FMU feeds."""
+    fed = {(c, n) for _, _, c, n in FEEDBACK}
+    return [(comp, v.name, _unit(v)) for comp, md in mds.items() for v in md.modelVariables
+            if v.causality == "input" and (comp, v.name) not in fed]
 
 
-def ssd(plant: Slave, ctrl: Slave, step: float, stop: float) -> str:
-    conns = "\n      ".join(
-        f'<ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>' for a, b, c, d in CONNECTIONS
-    )
+def _connector(name: str, kind: str, unit: str | None) -> str:
+    real = f"<ssc:Real unit={quoteattr(unit)}/>" if unit else "<ssc:Real/>"
+    return f'<ssd:Connector name={quoteattr(name)} kind="{kind}">{real}</ssd:Connector>'
+
+
+def _units(mds: dict[str, Any], used: set[str]) -> str:
+    defs: dict[str, str] = {}
+    for md in mds.values():
+        for u in md.unitDefinitions:
+            if u.name in used and u.name not in defs:
+                b = u.baseUnit
+                attrs = " ".join(f'{k}="{getattr(b, k)}"' for k in BASE_UNITS if b is not None and getattr(b, k))
+                if b is not None and b.factor != 1.0:
+                    attrs += f' factor="{b.factor!r}"'
+                if b is not None and b.offset != 0.0:
+                    attrs += f' offset="{b.offset!r}"'
+                defs[u.name] = f"<ssc:Unit name={quoteattr(u.name)}><ssc:BaseUnit {attrs}/></ssc:Unit>"
+    return "\n    ".join(defs[k] for k in sorted(defs))
+
+
+def ssd(mds: dict[str, Any], step: float, stop: float) -> str:
+    ext = system_inputs(mds)
+    used: set[str] = set()
+    comps = []
+    for comp, fmu_id in COMPONENTS:
+        conns = []
+        for v in mds[comp].modelVariables:
+            if v.causality in ("input", "output"):
+                u = _unit(v)
+                if u:
+                    used.add(u)
+                conns.append(_connector(v.name, v.causality, u))
+        comps.append(f"""      <ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" source="resources/{fmu_id}.fmu">
+        <ssd:Connectors>
+          {chr(10).join('          ' + c for c in conns).lstrip()}
+        </ssd:Connectors>
+      </ssd:Component>""")
+    sys_conns = "\n      ".join(_connector(n, "input", u) for _, n, u in ext)
+    links = [f'<ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>'
+             for a, b, c, d in FEEDBACK]
+    links += [f'<ssd:Connection startConnector="{n}" endElement="{c}" endConnector="{n}"/>' for c, n, _ in ext]
+    units = _units(mds, used)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription {NS} version="1.0" name="HeliClosedLoop">
-  <ssd:System name="HeliClosedLoop" description="2-DOF helicopter plant under SRASMC (eq. 11), paper scenario parameter sets in resources/">
+  <ssd:System name="HeliClosedLoop" description="2-DOF helicopter plant (eq. 1) under SRASMC (eq. 11) or SMC (eq. 4); parameter sets S1..S4 (SRASMC) and S1_smc..S4_smc in resources/">
+    <ssd:Connectors>
+      {sys_conns}
+    </ssd:Connectors>
     <ssd:ParameterBindings>
       <ssd:ParameterBinding source="resources/S1.ssv"/>
     </ssd:ParameterBindings>
     <ssd:Elements>
-      <ssd:Component name="plant" type="application/x-fmu-sharedlibrary" source="resources/{PLANT_ID}.fmu">
-        <ssd:Connectors>
-          {_connectors(plant)}
-        </ssd:Connectors>
-      </ssd:Component>
-      <ssd:Component name="controller" type="application/x-fmu-sharedlibrary" source="resources/{CONTROLLER_ID}.fmu">
-        <ssd:Connectors>
-          {_connectors(ctrl)}
-        </ssd:Connectors>
-      </ssd:Component>
+{chr(10).join(comps)}
     </ssd:Elements>
     <ssd:Connections>
-      {conns}
+      {chr(10).join('      ' + c for c in links).lstrip()}
     </ssd:Connections>
     <ssd:Annotations>
       <ssc:Annotation type="org.openmodelica">
@@ -72,6 +110,9 @@ def ssd(plant: Slave, ctrl: Slave, step: float, stop: float) -> str:
       </ssc:Annotation>
     </ssd:Annotations>
   </ssd:System>
+  <ssd:Units>
+    {units}
+  </ssd:Units>
   <ssd:DefaultExperiment startTime="0" stopTime="{stop!r}">
     <ssd:Annotations>
       <ssc:Annotation type="org.openmodelica">
@@ -85,29 +126,52 @@ def ssd(plant: Slave, ctrl: Slave, step: float, stop: float) -> str:
 """
 
 
-def scenario_parameters(plant: Slave, spec_plant: dict[str, Any], spec_scale: dict[str, float]) -> dict[str, float]:
-    values = {f"plant.{k}": plant.start_value(k) * f for k, f in spec_scale.items()}
-    values.update({f"plant.{k}": float(v) for k, v in spec_plant.items()})
+def _ssv_value(v: Any, value: Any) -> str:
+    if v.type == "Real":
+        return f'<ssv:Real value="{float(value)!r}"/>'
+    if v.type == "Boolean":
+        return f'<ssv:Boolean value="{"true" if value else "false"}"/>'
+    if v.type == "Enumeration" and isinstance(value, str):
+        value = {i.name: int(i.value) for i in v.declaredType.items}[value]
+    # Enumerations as their integer value: what the FMI API takes, and what fmpy's master sets.
+    return f'<ssv:Integer value="{int(value)}"/>'
+
+
+def parameter_set(name: str, mds: dict[str, Any], values: dict[str, Any]) -> str:
+    """`values` maps "component.variable" to a value."""
+    variables = {f"{c}.{v.name}": v for c, md in mds.items() for v in md.modelVariables}
+    params = "\n    ".join(f"<ssv:Parameter name={quoteattr(k)}>{_ssv_value(variables[k], v)}</ssv:Parameter>"
+                           for k, v in values.items())
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet {NS} version="1.0" name={quoteattr(name)}>\n'
+            f"  <ssv:Parameters>\n    {params}\n  </ssv:Parameters>\n</ssv:ParameterSet>\n")
+
+
+def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:
+    """One parameter set per paper scenario and law: `S1` (SRASMC), `S1_smc`, ...; with the
+    step and stop time of the scenarios' runs."""
+    specs = runs(data, None, None, False)
+    return {"specs": {(s.scenario if s.law == "srasmc" else f"{s.scenario}_smc"): s for s in specs},
+            "step": specs[0].step if specs else 1e-3, "stop": specs[0].stop_time if specs else 10.0}
+
+
+def values_of(spec: Any, plant_md: Any) -> dict[str, Any]:
+    start = {v.name: float(v.start) for v in plant_md.modelVariables if v.type == "Real" and v.start is not None}
+    values: dict[str, Any] = {f"plant.{k}": start[k] * f for k, f in spec.plant_scale.items()}
+    values.update({f"plant.{k}": v for k, v in spec.plant.items()})
+    values.update({f"controller.{k}": v for k, v in spec.controller.items()})
+    values["controller.law"] = spec.law
     return values
 
 
-def build(fmu_dir: Path, out: Path, scenarios: dict[str, tuple[dict[str, Any], dict[str, float]]], step: float, stop: float) -> None:
-    """`scenarios` maps a name to (plant values, plant scale factors); each becomes resources/<name>.ssv."""
-    with Slave(fmu_dir / f"{PLANT_ID}.fmu", "plant") as plant, Slave(fmu_dir / f"{CONTROLLER_ID}.fmu", "controller") as ctrl:
-        text = ssd(plant, ctrl, step, stop)
-        sets = {name: parameter_set(name, scenario_parameters(plant, p, s)) for name, (p, s) in scenarios.items()}
+def build(fmu_dir: Path, out: Path, sets: dict[str, Any]) -> None:
+    mds = {comp: read_model_description(str(fmu_dir / f"{fid}.fmu"), validate=False) for comp, fid in COMPONENTS}
+    text = ssd(mds, sets["step"], sets["stop"])
+    bodies = {name: parameter_set(name, mds, values_of(spec, mds["plant"])) for name, spec in sets["specs"].items()}
     tmp = out.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr(zipfile.ZipInfo("SystemStructure.ssd", (1980, 1, 1, 0, 0, 0)), text)
-        for fmu in (PLANT_ID, CONTROLLER_ID):
-            z.writestr(zipfile.ZipInfo(f"resources/{fmu}.fmu", (1980, 1, 1, 0, 0, 0)), (fmu_dir / f"{fmu}.fmu").read_bytes())
-        for name, body in sorted(sets.items()):
-            z.writestr(zipfile.ZipInfo(f"resources/{name}.ssv", (1980, 1, 1, 0, 0, 0)), body)
+        z.writestr(zipfile.ZipInfo("SystemStructure.ssd", ZIP_TIME), text)
+        for _, fid in COMPONENTS:
+            z.writestr(zipfile.ZipInfo(f"resources/{fid}.fmu", ZIP_TIME), (fmu_dir / f"{fid}.fmu").read_bytes())
+        for name, body in sorted(bodies.items()):
+            z.writestr(zipfile.ZipInfo(f"resources/{name}.ssv", ZIP_TIME), body)
     tmp.replace(out)
-
-
-def scenario_parameters_plain(fmu_dir: Path, spec: Any) -> dict[str, float]:
-    """The plant values a run used, without the `plant.` prefix (for the cross-check ReadMe)."""
-    with Slave(fmu_dir / f"{PLANT_ID}.fmu", "plant") as plant:
-        values = scenario_parameters(plant, spec.plant, spec.plant_scale)
-    return {k.removeprefix("plant."): v for k, v in values.items()}

@@ -175,6 +175,9 @@ def check_data(data: dict[str, Any], cat: Catalogue) -> None:
                 raise UsageError(f"{where}.{key}: unknown key{nearest(key, allowed)}; allowed: {', '.join(allowed)}")
             if key in TABLE_KEYS:
                 cat.check_table(f"{where}.{key}", key, value)
+            elif key in ("step", "stop_time"):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise UsageError(f"{where}.{key} = {value!r}: must be a number of seconds")
             elif key == "laws":
                 if not isinstance(value, list) or not value:
                     raise UsageError(f"{where}.laws = {value!r}: expected a non-empty list of srasmc, smc")

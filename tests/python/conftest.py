@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "scripts"))
+# The heli2dof package is installed into .venv (editable) by `cargo xtask setup`.
 
 
 @pytest.fixture(scope="session")
@@ -33,16 +33,15 @@ def controller_fmu(fmu_dir: Path) -> Path:
 
 
 def run_scenarios(out: Path, fmu_dir: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "scripts")}
     return subprocess.run(
         [sys.executable, "-m", "heli2dof.scenarios", "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-progress", *args],
-        capture_output=True, text=True, env=env, cwd=ROOT,
+        capture_output=True, text=True, cwd=ROOT,
     )
 
 
 @pytest.fixture(scope="session")
 def results(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
     out = tmp_path_factory.mktemp("results")
-    r = run_scenarios(out, fmu_dir)
+    r = run_scenarios(out, fmu_dir, "--csv", "full")
     assert r.returncode == 0, r.stderr
     return out

@@ -114,7 +114,7 @@ def test_restore_in_another_process_continues_bit_identically(fmu: Fmu, tmp_path
     (tmp_path / "state.bin").write_bytes(blob)
     code = f"""
 import sys, struct
-sys.path[:0] = {[str(Path(__file__).parent), str(Path(__file__).parents[2] / 'scripts')]!r}
+sys.path[:0] = {[str(Path(__file__).parent), str(Path(__file__).parents[2] / 'python')]!r}
 from pathlib import Path
 from fmi2_abi import Fmu, OK
 from test_conformance_lifecycle import drive

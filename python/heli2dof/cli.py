@@ -1,0 +1,37 @@
+"""The `heli2dof` command: `heli2dof scenarios ...` (the paper's scenarios, the report) and
+`heli2dof ssp FILE.ssp ...` (run an SSP with our fixed-step master)."""
+
+from __future__ import annotations
+
+import sys
+
+COMMANDS = {
+    "scenarios": "run the paper's four scenarios through the FMUs and write the report (heli2dof scenarios --help)",
+    "ssp": "run an SSP of Co-Simulation FMUs with a fixed-step master (heli2dof ssp --help)",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print("usage: heli2dof COMMAND [ARGS]\n\ncommands:")
+        for name, text in COMMANDS.items():
+            print(f"  {name:<10} {text}")
+        return 0 if args else 2
+    cmd, rest = args[0], args[1:]
+    if cmd == "scenarios":
+        from .scenarios import main as scenarios
+
+        return scenarios(rest, prog="heli2dof scenarios")
+    if cmd == "ssp":
+        from .sspmaster import main as ssp
+
+        return ssp(rest, prog="heli2dof ssp")
+    from .validate import nearest
+
+    print(f"heli2dof: unknown command {cmd!r}{nearest(cmd, COMMANDS)}; commands: {', '.join(COMMANDS)}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,224 @@
+"""`heli2dof ssp FILE.ssp`: run any flat SSP of FMI 2.0 Co-Simulation FMUs with a fixed-step master.
+
+The SSD is read with fmpy's reader; the connections are resolved here by name (each input from
+the one connection that ends at it, system inputs held at 0). Two couplings:
+
+- `ordered` (default): at each communication point, the FMUs are evaluated in the order their
+  direct feedthrough requires (taken from each model description's ModelStructure: an output that
+  depends on an input must be read after that input is set), then all are stepped. This is what
+  OMSimulator's fixed-step master does, and what the scenarios' master does: for our SSP its
+  results equal the scenario CSVs bit for bit.
+- `jacobi`: every FMU is stepped with the values its inputs had after the previous step, all
+  connectors starting at 0, rows recorded after the step (fmpy's `simulate_ssp`, reproduced to
+  explain its results: the plant sees each measurement one step late)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fmpy import extract
+from fmpy.ssp.ssd import find_components, read_ssd, read_ssv
+
+from .fmu import FmuError, Slave
+from .output import write_csv
+from .validate import UsageError, nearest
+
+COUPLINGS = ("ordered", "jacobi")
+
+
+@dataclass
+class Node:
+    name: str
+    slave: Slave
+    inputs: list[str]
+    outputs: list[str]
+    feedthrough: set[str] = field(default_factory=set)  # inputs some output depends on
+
+
+def time_grid(stop: float, h: float) -> np.ndarray:
+    n = int(np.ceil(stop / h - 1e-9))
+    t = h * np.arange(n + 1)
+    t[-1] = stop
+    return t
+
+
+def _typed(kind: str, text: Any) -> Any:
+    """An SSV value (fmpy reads them as text) as the FMI type it sets."""
+    if kind == "Real":
+        return float(text)
+    if kind in ("Integer", "Enumeration"):
+        return int(text)
+    if kind == "Boolean":
+        return str(text).lower() in ("true", "1")
+    return text
+
+
+def topological(nodes: dict[str, Node], sources: dict[tuple[str, str], tuple[str | None, str]]) -> list[str]:
+    """Evaluation order: a node after every node feeding one of its feedthrough inputs."""
+    after: dict[str, set[str]] = {n: set() for n in nodes}
+    for (comp, inp), (src, _) in sources.items():
+        if src is not None and inp in nodes[comp].feedthrough and src != comp:
+            after[comp].add(src)
+    order: list[str] = []
+    while len(order) < len(nodes):
+        ready = [n for n in nodes if n not in order and after[n] <= set(order)]
+        if not ready:
+            raise UsageError("the SSP has an algebraic loop (direct feedthrough around a cycle); a fixed-step master cannot order it")
+        order.append(ready[0])
+    return order
+
+
+def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | None, coupling: str) -> dict[str, np.ndarray]:
+    """The recorded connectors: `component.connector` columns and `time`."""
+    ssd = read_ssd(str(ssp))
+    system = ssd.system
+    experiment = ssd.defaultExperiment
+    stop = stop if stop is not None else float(experiment.stopTime if experiment is not None and experiment.stopTime else 1.0)
+    step = step if step is not None else 1e-3
+    for what, x in (("--stop-time", stop), ("--step", step)):
+        if not math.isfinite(x) or x <= 0:
+            raise UsageError(f"{what} {x!r}: must be a finite number > 0")
+    if step > stop:
+        raise UsageError(f"--step {step!r} is longer than the run (--stop-time {stop!r})")
+    params: dict[str, Any] = {}
+    if parameter_set is not None:
+        with zipfile.ZipFile(ssp) as z:
+            sets = sorted(n[len("resources/"):-len(".ssv")] for n in z.namelist() if n.startswith("resources/") and n.endswith(".ssv"))
+        if parameter_set not in sets:
+            raise UsageError(f"--parameter-set {parameter_set!r}: not in {ssp.name}{nearest(parameter_set, sets)}; "
+                             f"available: {', '.join(sets)}")
+        for p in read_ssv(str(ssp), resource=f"resources/{parameter_set}.ssv").parameters:
+            params[p.name] = _typed(p.type, p.value)
+    unzipped = extract(str(ssp))
+    nodes: dict[str, Node] = {}
+    try:
+        for comp in find_components(system):
+            s = Slave(Path(unzipped) / comp.source, comp.name)
+            md = s.md
+            ins = [c.name for c in comp.connectors if c.kind == "input"]
+            outs = [c.name for c in comp.connectors if c.kind == "output"]
+            ft = {d.name for o in md.outputs for d in (o.dependencies or []) if d.causality == "input"}
+            nodes[comp.name] = Node(comp.name, s, ins, outs, ft)
+        sources: dict[tuple[str, str], tuple[str | None, str]] = {}
+        for c in system.connections:
+            sources[(c.endElement, c.endConnector)] = (c.startElement, c.startConnector)
+        for n in nodes.values():
+            for i in n.inputs:
+                if (n.name, i) not in sources:
+                    raise UsageError(f"{ssp.name}: input {n.name}.{i} has no connection; give every input a source")
+        order = topological(nodes, sources)
+        t = time_grid(stop, step)
+        for n in nodes.values():
+            n.slave.instantiate()
+            # fmpy's master declares no stop time (and may step past it); ours does.
+            n.slave.setup(0.0, stop if coupling == "ordered" else None)
+            n.slave.enter_init()
+            own = {k.split(".", 1)[1]: v for k, v in params.items() if k.split(".", 1)[0] == n.name}
+            n.slave.set(own)
+            n.slave.exit_init()
+        return _loop(nodes, order, sources, t, coupling)
+    finally:
+        for n in nodes.values():
+            n.slave.close()
+        shutil.rmtree(unzipped, ignore_errors=True)
+
+
+def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str], tuple[str | None, str]],
+          t: np.ndarray, coupling: str) -> dict[str, np.ndarray]:
+    names = [f"{n}.{c}" for n in order for c in nodes[n].inputs + nodes[n].outputs]
+    rows = np.zeros((len(t), len(names)))
+    value: dict[tuple[str | None, str], float] = {}
+    vrs = {n: (nodes[n].slave.vrs(nodes[n].inputs), nodes[n].slave.vrs(nodes[n].outputs)) for n in order}
+
+    def inputs_of(n: str) -> list[float]:
+        return [value.get(sources[(n, i)], 0.0) for i in nodes[n].inputs]
+
+    def record(k: int) -> None:
+        rows[k] = [v for n in order for v in (inputs_of(n) + [value.get((n, o), 0.0) for o in nodes[n].outputs])]
+
+    if coupling == "ordered":
+        for k in range(len(t)):
+            for n in order:
+                s = nodes[n].slave
+                s.time = float(t[k])
+                s.set_real(vrs[n][0], inputs_of(n))
+                for o, x in zip(nodes[n].outputs, s.get_real(vrs[n][1])):
+                    value[(n, o)] = x
+            # Inputs without feedthrough (the plant's voltages) get their final values only now,
+            # once every output of this point is known.
+            for n in order:
+                nodes[n].slave.set_real(vrs[n][0], inputs_of(n))
+            record(k)
+            if k + 1 < len(t):
+                for n in order:
+                    nodes[n].slave.do_step(float(t[k]), float(t[k + 1] - t[k]))
+        times = t
+    else:
+        # fmpy's loop, to the letter: time accumulated step by step while below the stop time
+        # (so the last step may end past it), each row labelled with the time before its step.
+        h = float(t[1] - t[0]) if len(t) > 1 else 0.0
+        stop = float(t[-1])
+        labels: list[float] = []
+        time = 0.0
+        while time < stop and h > 0:
+            held = {n: inputs_of(n) for n in order}
+            for n in order:
+                s = nodes[n].slave
+                s.time = time
+                s.set_real(vrs[n][0], held[n])
+                s.do_step(time, h)
+                for o, x in zip(nodes[n].outputs, s.get_real(vrs[n][1])):
+                    value[(n, o)] = x
+            if len(labels) == len(rows):
+                rows = np.vstack([rows, np.zeros((len(t), rows.shape[1]))])
+            record(len(labels))
+            labels.append(time)
+            time += h
+        times = np.array(labels)
+        rows = rows[: len(labels)]
+    cols = {"time": times}
+    cols.update({name: rows[:, i] for i, name in enumerate(names)})
+    return cols
+
+
+def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
+    from .scenarios import OneLineParser, glue_values, number
+
+    p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("ssp", type=Path, help="the .ssp file (e.g. results/HeliClosedLoop.ssp)")
+    p.add_argument("--parameter-set", help="name of a resources/<name>.ssv in the SSP (e.g. S4, S4_smc); default: none")
+    p.add_argument("--stop-time", type=number, help="stop time [s] (default: the SSP's DefaultExperiment)")
+    p.add_argument("--step", type=number, help="communication step [s] (default 1e-3)")
+    p.add_argument("--coupling", choices=COUPLINGS, default="ordered", help="ordered (default) or jacobi")
+    p.add_argument("--out", type=Path, required=True, help="CSV file to write")
+    args = p.parse_args(glue_values(list(sys.argv[1:] if argv is None else argv)))
+    try:
+        if not args.ssp.is_file():
+            raise UsageError(f"{args.ssp}: no such file")
+        if args.out.is_dir():
+            raise UsageError(f"--out {args.out}: is a folder; give a CSV file name")
+        cols = run(args.ssp, args.parameter_set, args.stop_time, args.step, args.coupling)
+    except UsageError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    except FmuError as e:
+        print(f"{prog}: {e}; nothing was written", file=sys.stderr)
+        return 1
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_csv(tmp, cols, list(cols))
+    tmp.replace(args.out)
+    print(f"wrote {len(cols['time'])} rows x {len(cols) - 1} signals to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(prog="heli2dof.sspmaster"))

@@ -1,0 +1,129 @@
+"""Everything a scenario job writes, from the finished runs: CSVs, figures, metrics, the report,
+the SSP and the cross-check set."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, Callable
+
+from . import claims as claims_mod
+from . import crosscheck, figures, report, ssp
+from .cosim import CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, RunResult
+from .metrics import run_metrics, worst
+from .output import Staging, write_csv
+
+
+def csv_columns(r: RunResult) -> list[str]:
+    names = ["time", *MEASURED, *CONTROLLER_OUT[6:], *CONTROLLER_OUT[4:6], *CONTROLLER_OUT[:4], "d_theta", "d_psi", "saturated"]
+    if r.spec.law == "srasmc":
+        names += [*ESTIMATES, *FLAGS[:1], "refused_updates"]
+    return names
+
+
+def beyond_summary(metrics: list[dict[str, Any]]) -> list[str]:
+    """Plain-language findings of the step-reference variants, from the numbers."""
+    by = {(m["scenario"], m["variant"], m["law"]): m for m in metrics}
+    scen = sorted({m["scenario"] for m in metrics})
+    tracks = lambda m: m is not None and m["bounded"] and worst(m, "max_error_after_move_pct") < 1.0  # noqa: E731
+    lines = ["### Findings", ""]
+    for variant, label in [("step", "as printed"), ("step_transposed", "transposed g_hat law"),
+                           ("step_freeze", "as printed + freeze while saturated"),
+                           ("step_transposed_freeze", "transposed + freeze while saturated")]:
+        rows = [(s, by.get((s, variant, "srasmc"))) for s in scen]
+        rows = [(s, m) for s, m in rows if m is not None]
+        if not rows:
+            continue
+        ok = [s for s, m in rows if tracks(m)]
+        bad = [f"{s} ({worst(m, 'max_error_after_move_pct'):.3g} %{'' if m['bounded'] else ', unbounded'})" for s, m in rows if not tracks(m)]
+        lines.append(f"- Step reference, SRASMC {label}: tracks (error after 1 s < 1 %) in {', '.join(ok) or 'no scenario'}"
+                     + (f"; loses tracking in {', '.join(bad)}." if bad else "."))
+    smc = [(s, by.get((s, "step", "smc"))) for s in scen]
+    smc = [(s, m) for s, m in smc if m is not None]
+    if smc:
+        lines.append("- Step reference, SMC: " + "; ".join(
+            f"{s} error after 1 s {worst(m, 'max_error_after_move_pct'):.3g} %" for s, m in smc) + ".")
+    tr = [(s, by.get((s, "transposed", "srasmc")), by.get((s, "", "srasmc"))) for s in scen]
+    tr = [(s, a, b) for s, a, b in tr if a is not None and b is not None]
+    if tr:
+        lines.append("- Minimum-jerk reference, transposed vs as-printed g_hat law (max error after the move): " + "; ".join(
+            f"{s} {worst(a, 'max_error_after_move_pct'):.3g} % vs {worst(b, 'max_error_after_move_pct'):.3g} %" for s, a, b in tr) + ".")
+    lines.append("")
+    return lines
+
+
+# Decimated CSVs keep every 10th communication point (10 ms at the paper's 1 ms) with 10 digits:
+# plenty for plotting, a tenth of the size; `--csv full` keeps every point bit-exactly.
+DECIMATE = 10
+CSV_DIGITS = {"decimated": 10, "full": 17}
+
+
+def write_csvs(st: Staging, results: list[RunResult], mode: str) -> None:
+    if mode == "none":
+        return
+    every = DECIMATE if mode == "decimated" else 1
+    for r in results:
+        n = len(r.columns["time"])
+        keep = slice(None) if every == 1 else sorted(set(range(0, n, every)) | {n - 1})
+        cols = {k: v[keep] for k, v in r.columns.items()}
+        write_csv(st.path(f"{r.spec.name}.csv"), cols, csv_columns(r), digits=CSV_DIGITS[mode])
+
+
+def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], stage: Callable[[str], None]) -> dict[str, str]:
+    main_runs = {(r.spec.scenario, r.spec.law): r for r in results if not r.spec.variant}
+    by_key = {(r.spec.scenario, r.spec.variant, r.spec.law): r for r in results}
+    scen_titles = {k: v.get("title", k) for k, v in data.get("scenario", {}).items()}
+    scenarios = sorted({k[0] for k in main_runs})
+    jobs: list[tuple[str, str, Callable[[Path], None]]] = []
+    for s in scenarios:
+        runs = {law: r for (sc, law), r in main_runs.items() if sc == s}
+        title = f"{s}: {scen_titles.get(s, s)}"
+        jobs.append((s, f"fig_{s}.png", lambda path, runs=runs, title=title: figures.scenario_figure(runs, title, path)))
+        jobs.append((f"errors_{s}", f"fig_errors_{s}.png",
+                     lambda path, runs=runs, title=title: figures.errors_figure(runs, title, path)))
+    for s in scenarios:
+        cmp = [(label, by_key[key]) for label, key in [
+            ("SMC", (s, "step", "smc")), ("SRASMC as printed", (s, "step", "srasmc")),
+            ("SRASMC transposed", (s, "step_transposed", "srasmc")), ("SRASMC freeze", (s, "step_freeze", "srasmc")),
+            ("SRASMC transposed+freeze", (s, "step_transposed_freeze", "srasmc"))] if key in by_key]
+        if cmp:
+            title = f"{s} with a step reference: {scen_titles.get(s, s)}"
+            jobs.append((f"beyond_step_{s}", f"fig_beyond_step_{s}.png",
+                         lambda path, cmp=cmp, title=title: figures.comparison_figure(cmp, title, path)))
+    for key in [("S4", "", "srasmc"), ("S4", "transposed", "srasmc")]:
+        if key in by_key:
+            r = by_key[key]
+            jobs.append((f"estimates_{key[1] or 'as_printed'}", f"fig_estimates_{r.spec.name}.png",
+                         lambda path, r=r: figures.estimates_figure(r, path)))
+    figs: dict[str, str] = {}
+    for i, (key, name, draw) in enumerate(jobs):
+        stage(f"figure {i + 1}/{len(jobs)}: {name}")
+        draw(st.path(name))
+        figs[key] = name
+    return figs
+
+
+def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], fmu_dir: Path, csv_mode: str,
+                  stage: Callable[[str], None]) -> None:
+    stage(f"metrics of {len(results)} runs")
+    metrics = [run_metrics(r) for r in results]
+    stage(f"CSVs ({csv_mode})")
+    write_csvs(st, results, csv_mode)
+    figs = write_figures(st, results, data, stage)
+    stage("claims, report, metrics.json")
+    main_metrics = {(m["scenario"], m["law"]): m for m in metrics if not m["variant"]}
+    specs = [r.spec for r in results]
+    main_specs = {(s.scenario, s.law): s for s in specs if not s.variant}
+    claims = claims_mod.evaluate(main_metrics, main_specs)
+    variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items()}
+    extra = beyond_summary(metrics) if any(m["variant"] for m in metrics) else []
+    st.path("report.md").write_text(report.render(specs, metrics, claims, figs, variant_titles, extra))
+    st.path("claims.txt").write_text("\n".join(report.claims_table(claims)) + "\n")
+    with open(st.path("metrics.json"), "w") as f:
+        json.dump({"runs": metrics, "claims": [asdict(c) for c in claims],
+                   "specs": [asdict(s) for s in specs]}, f, indent=1)
+    stage("SSP package")
+    ssp.build(fmu_dir, st.path("HeliClosedLoop.ssp"), ssp.scenario_sets(data))
+    stage("cross-check set (defaults, 1 s)")
+    crosscheck.write(st, fmu_dir)
