@@ -185,25 +185,6 @@ impl FmuModel for Controller {
         Ok(())
     }
 
-    fn check_real(r: u32, x: f64) -> Result<(), String> {
-        match r {
-            vr::M_NOM
-            | vr::JP_NOM
-            | vr::JY_NOM
-            | vr::EPSILON
-            | vr::V_MAX
-            | vr::C_THETA
-            | vr::C_PSI
-            | vr::K_THETA
-            | vr::K_PSI
-                if x <= 0.0 =>
-            {
-                Err("must be > 0".into())
-            }
-            _ => Ok(()),
-        }
-    }
-
     fn initialize(&mut self, v: &mut Values, _t0: f64, log: &mut Log) -> Result<(), String> {
         let (cfg, est, det_min) = Self::validated(v)?;
         *self = Self {

@@ -373,8 +373,10 @@ impl<M: FmuModel> Instance<M> {
     fn check_range(v: &VarInfo, x: f64) -> Res {
         if x < v.min || x > v.max {
             return Err(Fail::refuse(format!(
-                "{} = {x} is outside [{}, {}]",
-                v.name, v.min, v.max
+                "{} = {x} is outside its declared range [{}, {}]",
+                v.name,
+                bound(v.min),
+                bound(v.max)
             )));
         }
         Ok(())
@@ -434,11 +436,9 @@ impl<M: FmuModel> Instance<M> {
             if !(x.is_finite() && *x >= v.min && *x <= v.max) {
                 return Err(Self::bad_real(v, *x));
             }
-            if v.causality == Causality::Parameter {
-                params = true;
-                M::check_real(*vr, *x)
-                    .map_err(|e| Fail::refuse(format!("{} = {x} rejected: {e}", v.name)))?;
-            }
+            // The declared min/max is the whole check: the range a host reads in the model
+            // description is exactly the range the FMU accepts.
+            params |= v.causality == Causality::Parameter;
         }
         for (vr, x) in vrs.iter().zip(vals) {
             self.core.values.set_r(*vr, *x);
@@ -451,8 +451,10 @@ impl<M: FmuModel> Instance<M> {
     fn bad_real(v: &VarInfo, x: f64) -> Fail {
         if x.is_finite() {
             Fail::refuse(format!(
-                "{} = {x} is outside [{}, {}]",
-                v.name, v.min, v.max
+                "{} = {x} is outside its declared range [{}, {}]",
+                v.name,
+                bound(v.min),
+                bound(v.max)
             ))
         } else {
             Fail::refuse(format!("{} = {x} rejected: not a finite number", v.name))
@@ -600,5 +602,14 @@ impl<M: FmuModel> Instance<M> {
 
     pub fn time(&self) -> f64 {
         self.core.time
+    }
+}
+
+/// A range bound as the model description writes it (1e-9, not 0.000000001).
+fn bound(x: f64) -> String {
+    if x == 0.0 || (1e-4..1e6).contains(&x.abs()) || x.is_infinite() {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
     }
 }

@@ -42,12 +42,6 @@ pub trait FmuModel: Clone + Serialize + DeserializeOwned + 'static {
     /// The model at its start values (also what `fmi2Reset` returns to).
     fn new() -> Self;
 
-    /// Extra check of a Real parameter about to be set, beyond finiteness and min/max (e.g.
-    /// `m > 0`). Not called for inputs, which are set every step.
-    fn check_real(_vr: u32, _value: f64) -> Result<(), String> {
-        Ok(())
-    }
-
     /// A parameter was set since the last call (tunable parameters may change at communication
     /// points): refresh whatever the model derives from parameters. Called before `calculate`
     /// and `do_step`, only when needed, so per-step code can use cached values.

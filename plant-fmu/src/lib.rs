@@ -93,14 +93,6 @@ impl FmuModel for Plant {
         Ok(())
     }
 
-    fn check_real(r: u32, x: f64) -> Result<(), String> {
-        match r {
-            vr::M | vr::JP | vr::JY if x <= 0.0 => Err("masses and inertias must be > 0".into()),
-            vr::H_MAX if x <= 0.0 => Err("the integrator step bound must be > 0".into()),
-            _ => Ok(()),
-        }
-    }
-
     fn initialize(&mut self, v: &mut Values, _t0: f64, log: &mut Log) -> Result<(), String> {
         let p = params(v);
         p.validate()?;

@@ -28,7 +28,9 @@ class UsageError(ValueError):
 
 def nearest(word: str, allowed: Iterable[str]) -> str:
     """' (did you mean X?)' for the closest allowed name, or ''."""
-    match = difflib.get_close_matches(word, list(allowed), n=1, cutoff=0.6)
+    names = list(allowed)
+    by_case = [n for n in names if n.lower() == word.lower()]
+    match = by_case or difflib.get_close_matches(word, names, n=1, cutoff=0.6)
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 

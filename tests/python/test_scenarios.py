@@ -96,13 +96,16 @@ def test_published_law_loses_step_tracking_and_freezing_restores_it(results: Pat
 
 def test_command_line_overrides(tmp_path: Path, fmu_dir: Path) -> None:
     r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1", "--laws", "srasmc", "--stop-time", "2", "--step", "2e-3",
-                      "--no-variants", "--set", "controller.K_theta=30")
+                      "--no-variants", "--set", "controller.K_theta=30", "--csv", "full")
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in tmp_path.glob("*.csv")) == ["S1_srasmc.csv"]
     data = np.loadtxt(tmp_path / "S1_srasmc.csv", delimiter=",", skiprows=1)
     assert data.shape[0] == 1001 and data[-1, 0] == 2.0
     spec = json.loads((tmp_path / "metrics.json").read_text())["specs"][0]
     assert spec["controller"]["K_theta"] == 30
+    # A 2-s run cannot support claims about the paper's 10-s runs: each says so.
+    claims = json.loads((tmp_path / "metrics.json").read_text())["claims"]
+    assert claims and all(c["verdict"] == "not evaluated" and "shorter than the 10-s runs" in c["why"] for c in claims)
 
 
 def test_user_scenario_file_adds_a_scenario(tmp_path: Path, fmu_dir: Path) -> None:
@@ -115,14 +118,16 @@ def test_user_scenario_file_adds_a_scenario(tmp_path: Path, fmu_dir: Path) -> No
 
 
 def test_failing_fmu_call_gives_a_clear_error_and_no_partial_results(tmp_path: Path, fmu_dir: Path) -> None:
+    """A value inside every declared range that the FMUs cannot compute with (a yaw rate whose
+    square overflows): the controller refuses to output a non-finite voltage at t = 0."""
     (tmp_path / "keep.txt").write_text("earlier results")
-    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1,S2", "--no-variants", "--set", "plant.m=-1")
+    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1,S2", "--no-variants", "--set", "plant.dpsi0=1e200")
     assert r.returncode == 1
-    assert "Heli2DofPlant" in r.stderr and "fmi2SetReal" in r.stderr and "m = -1" in r.stderr
-    assert "No results were written" in r.stderr
+    assert "Heli2DofController" in r.stderr and "fmi2GetReal" in r.stderr and "no finite control output" in r.stderr
+    assert "No results were written" in r.stderr and "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
 
 
 def test_unknown_scenario_is_a_usage_error(tmp_path: Path, fmu_dir: Path) -> None:
     r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S9")
-    assert r.returncode == 2 and "unknown scenario" in r.stderr
+    assert r.returncode == 2 and "scenario 'S9' is not defined" in r.stderr

@@ -151,6 +151,8 @@ impl Stages {
                 eprintln!("xtask: == {name}: passed in {took} ==");
                 self.passed.push(name.to_owned());
             }
+            // A user error (exit 2) was already said in one line by the child: say nothing more.
+            Err(Failure::Exit(2)) => {}
             Err(_) => eprintln!("xtask: == {name}: FAILED after {took} =="),
         }
         r
