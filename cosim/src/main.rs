@@ -2,7 +2,6 @@
 //! the plant integrator's accuracy per cost.
 
 use heli_cosim::{Pair, floor, scenario, simulate};
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 

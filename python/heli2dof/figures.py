@@ -32,8 +32,10 @@ MARGIN = 0.6
 ROWS = [("theta", "Vp", r"pitch $\theta$ [rad]", r"$V_p$ [V]"), ("psi", "Vy", r"yaw $\psi$ [rad]", r"$V_y$ [V]")]
 
 
-def _window(desired: np.ndarray) -> tuple[float, float]:
-    lo, hi = float(np.min(desired)), float(np.max(desired))
+def _window(desired: np.ndarray, starts: list[float]) -> tuple[float, float]:
+    """The reference's range, from where the runs start, with a margin of the move either side."""
+    finite = [x for x in starts if np.isfinite(x)]
+    lo, hi = float(min(np.min(desired), *finite)), float(max(np.max(desired), *finite))
     span = max(hi - lo, 0.1)
     return lo - MARGIN * span, hi + MARGIN * span
 
@@ -43,7 +45,7 @@ def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, f
     outside = np.flatnonzero(~((x >= window[0]) & (x <= window[1])))
     if outside.size == 0:
         return
-    k = int(outside[0])
+    k = int(outside[0])  # the runs start inside the window, so this is where one leaves it
     y = window[1] if (not np.isfinite(x[k]) or x[k] > window[1]) else window[0]
     a.plot([t[k]], [y], marker="X", ms=9, color=style.get("color", "k"), zorder=6, clip_on=False)
     a.annotate(f"leaves at {t[k]:.2f} s", (t[k], y), textcoords="offset points", xytext=(6, -12 if y == window[1] else 6),
@@ -57,7 +59,7 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
     t = desired.columns["time"]
     for row, (x, u, xl, ul) in enumerate(ROWS):
         a, b = ax[row, 0], ax[row, 1]
-        window = _window(desired.columns[f"{x}_d"])
+        window = _window(desired.columns[f"{x}_d"], [float(run.columns[x][0]) for run, _ in curves])
         a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=4)
         for run, style in curves:
             a.plot(t, run.columns[x], **style)

@@ -531,6 +531,10 @@ fn test(pytest_args: &[String]) -> Res {
         Ok(())
     })();
     let failed_stages = usize::from(r.is_err());
+    // The failure's detail first, so that the summary is the last line.
+    if let Err(Failure::Msg(e)) = &r {
+        eprintln!("xtask: error: {e}");
+    }
     eprintln!(
         "xtask test: {} of {total_stages} stages passed{}; tests: {} passed, {} failed, {} skipped; {} total",
         st.passed.len(),
@@ -544,7 +548,10 @@ fn test(pytest_args: &[String]) -> Res {
         counts.skipped,
         st.elapsed()
     );
-    r
+    r.map_err(|e| match e {
+        Failure::Msg(_) => Failure::Exit(1),
+        other => other,
+    })
 }
 
 /// Forward to `heli2dof scenarios` with the child's own exit code: a user error there is one
