@@ -50,6 +50,17 @@ def time_grid(stop: float, h: float) -> np.ndarray:
     return t
 
 
+def default_stop_time(ssp: Path) -> float:
+    """The SSD's DefaultExperiment stopTime (fmpy's reader drops it), or 1 s."""
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    exp = root.find("{http://ssp-standard.org/SSP1/SystemStructureDescription}DefaultExperiment")
+    text = exp.get("stopTime") if exp is not None else None
+    return float(text) if text else 1.0
+
+
 def _typed(kind: str, text: Any) -> Any:
     """An SSV value (fmpy reads them as text) as the FMI type it sets."""
     if kind == "Real":
@@ -80,8 +91,7 @@ def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | 
     """The recorded connectors: `component.connector` columns and `time`."""
     ssd = read_ssd(str(ssp))
     system = ssd.system
-    experiment = ssd.defaultExperiment
-    stop = stop if stop is not None else float(experiment.stopTime if experiment is not None and experiment.stopTime else 1.0)
+    stop = stop if stop is not None else default_stop_time(ssp)
     step = step if step is not None else 1e-3
     for what, x in (("--stop-time", stop), ("--step", step)):
         if not math.isfinite(x) or x <= 0:

@@ -61,7 +61,11 @@ def test_the_readmes_fmpy_line_gives_the_scenario_up_to_the_master_delay(results
     jac = sspmaster.run(results / "HeliClosedLoop.ssp", None, 10.0, 1e-3, "jacobi")
     assert len(r) == len(jac["time"]) == 10_001
     for name in r.dtype.names:
-        assert np.array_equal(r[name], jac[name]), name
+        if "." in name or name == "time":
+            assert np.array_equal(r[name], jac[name]), name
+        else:  # the system's own inputs, undriven
+            assert np.all(r[name] == 0.0), name
+    assert {n for n in r.dtype.names if "." in n} == {n for n in jac if n != "time"}
     ref = csv(results / "S1_srasmc.csv")
     # Measured: 5.7e-4 / 9.5e-4 rad, 3.5e-3 / 2.9e-3 rad/s, 0.034 / 0.40 V at most (during the
     # move, where a 1-ms delay matters), and below 1e-7 after 2 s; disturbance inputs exactly 0.
