@@ -372,12 +372,7 @@ impl<M: FmuModel> Instance<M> {
 
     fn check_range(v: &VarInfo, x: f64) -> Res {
         if x < v.min || x > v.max {
-            return Err(Fail::refuse(format!(
-                "{} = {x} is outside its declared range [{}, {}]",
-                v.name,
-                bound(v.min),
-                bound(v.max)
-            )));
+            return Err(out_of_range(v, x));
         }
         Ok(())
     }
@@ -450,12 +445,7 @@ impl<M: FmuModel> Instance<M> {
     #[cold]
     fn bad_real(v: &VarInfo, x: f64) -> Fail {
         if x.is_finite() {
-            Fail::refuse(format!(
-                "{} = {x} is outside its declared range [{}, {}]",
-                v.name,
-                bound(v.min),
-                bound(v.max)
-            ))
+            out_of_range(v, x)
         } else {
             Fail::refuse(format!("{} = {x} rejected: not a finite number", v.name))
         }
@@ -603,6 +593,16 @@ impl<M: FmuModel> Instance<M> {
     pub fn time(&self) -> f64 {
         self.core.time
     }
+}
+
+#[cold]
+fn out_of_range(v: &VarInfo, x: f64) -> Fail {
+    Fail::refuse(format!(
+        "{} = {x} is outside its declared range [{}, {}]",
+        v.name,
+        bound(v.min),
+        bound(v.max)
+    ))
 }
 
 /// A range bound as the model description writes it (1e-9, not 0.000000001).

@@ -27,6 +27,13 @@ class RunSpec:
     plant_scale: dict[str, float] = field(default_factory=dict)
     controller: dict[str, Any] = field(default_factory=dict)
 
+    def plant_values(self, start: dict[str, float]) -> dict[str, Any]:
+        """What this run sets on the plant: scale factors on the FMU's start values, then
+        absolute values."""
+        values: dict[str, Any] = {k: start[k] * f for k, f in self.plant_scale.items()}
+        values.update(self.plant)
+        return values
+
     @property
     def name(self) -> str:
         return f"{self.scenario}_{self.variant + '_' if self.variant else ''}{self.law}"

@@ -42,9 +42,7 @@ def time_grid(start: float, stop: float, h: float) -> np.ndarray:
 
 
 def configure_plant(plant: Slave, spec: RunSpec) -> None:
-    values = {k: plant.start_value(k) * f for k, f in spec.plant_scale.items()}
-    values.update(spec.plant)
-    plant.set(values)
+    plant.set(spec.plant_values({k: plant.start_value(k) for k in spec.plant_scale}))
 
 
 def simulate(spec: RunSpec, fmu_dir: Path) -> RunResult:

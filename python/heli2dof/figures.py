@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -30,6 +31,16 @@ MARGIN = 0.6
 
 
 ROWS = [("theta", "Vp", r"pitch $\theta$ [rad]", r"$V_p$ [V]"), ("psi", "Vy", r"yaw $\psi$ [rad]", r"$V_y$ [V]")]
+
+
+def _save(fig: plt.Figure, bottom: Any, title: str, path: Path) -> None:
+    """Time axis labels on the bottom row, the title, and the PNG; the figure is freed."""
+    for axis in bottom:
+        axis.set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _window(desired: np.ndarray, starts: list[float]) -> tuple[float, float]:
@@ -73,12 +84,7 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
             axis.legend(loc="best", fontsize=7)
     ax[0, 0].set_title("a) System output response")
     ax[0, 1].set_title("b) Control signals")
-    for axis in ax[1]:
-        axis.set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, ax[1], title, path)
 
 
 def scenario_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
@@ -116,12 +122,7 @@ def errors_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
     ax[0, 0].set_title("sliding variable s = c e + de/dt")
     ax[0, 1].set_title("tracking error e = x - x_d")
     ax[0, 2].set_title("|e| (log scale)")
-    for a in ax[1]:
-        a.set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, ax[1], title, path)
 
 
 def estimates_figure(r: RunResult, path: Path) -> None:
@@ -136,10 +137,6 @@ def estimates_figure(r: RunResult, path: Path) -> None:
     ax[0].set_title(r"$\hat W$ (eq. 11)")
     ax[1].set_title(r"$\hat g_0$ [rad/(s$^2$ V)]")
     for a in ax:
-        a.set_xlabel("time [s]")
         a.grid(True, alpha=0.3)
         a.legend(fontsize=7, ncol=2)
-    fig.suptitle(f"Parameter estimates, {r.spec.name}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, ax, f"Parameter estimates, {r.spec.name}", path)

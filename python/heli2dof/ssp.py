@@ -156,8 +156,7 @@ def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:
 
 def values_of(spec: Any, plant_md: Any) -> dict[str, Any]:
     start = {v.name: float(v.start) for v in plant_md.modelVariables if v.type == "Real" and v.start is not None}
-    values: dict[str, Any] = {f"plant.{k}": start[k] * f for k, f in spec.plant_scale.items()}
-    values.update({f"plant.{k}": v for k, v in spec.plant.items()})
+    values: dict[str, Any] = {f"plant.{k}": v for k, v in spec.plant_values(start).items()}
     values.update({f"controller.{k}": v for k, v in spec.controller.items()})
     values["controller.law"] = spec.law
     return values

@@ -15,7 +15,6 @@ the one connection that ends at it, system inputs held at 0). Two couplings:
 from __future__ import annotations
 
 import argparse
-import math
 import shutil
 import sys
 import zipfile
@@ -27,9 +26,10 @@ import numpy as np
 from fmpy import extract
 from fmpy.ssp.ssd import find_components, read_ssd, read_ssv
 
+from .cosim import time_grid
 from .fmu import FmuError, Slave
 from .output import write_csv
-from .validate import UsageError, nearest
+from .validate import UsageError, check_run, nearest
 
 COUPLINGS = ("ordered", "jacobi")
 
@@ -41,13 +41,6 @@ class Node:
     inputs: list[str]
     outputs: list[str]
     feedthrough: set[str] = field(default_factory=set)  # inputs some output depends on
-
-
-def time_grid(stop: float, h: float) -> np.ndarray:
-    n = int(np.ceil(stop / h - 1e-9))
-    t = h * np.arange(n + 1)
-    t[-1] = stop
-    return t
 
 
 def default_stop_time(ssp: Path) -> float:
@@ -93,11 +86,7 @@ def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | 
     system = ssd.system
     stop = stop if stop is not None else default_stop_time(ssp)
     step = step if step is not None else 1e-3
-    for what, x in (("--stop-time", stop), ("--step", step)):
-        if not math.isfinite(x) or x <= 0:
-            raise UsageError(f"{what} {x!r}: must be a finite number > 0")
-    if step > stop:
-        raise UsageError(f"--step {step!r} is longer than the run (--stop-time {stop!r})")
+    check_run("", step, stop)
     params: dict[str, Any] = {}
     if parameter_set is not None:
         with zipfile.ZipFile(ssp) as z:
@@ -125,7 +114,7 @@ def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | 
                 if (n.name, i) not in sources:
                     raise UsageError(f"{ssp.name}: input {n.name}.{i} has no connection; give every input a source")
         order = topological(nodes, sources)
-        t = time_grid(stop, step)
+        t = time_grid(0.0, stop, step)
         for n in nodes.values():
             n.slave.instantiate()
             # fmpy's master declares no stop time (and may step past it); ours does.
