@@ -25,6 +25,8 @@ VARIANT_STYLE = {
     "SRASMC freeze": dict(color="tab:purple", lw=1.1, ls="--", label="SRASMC freeze", zorder=3),
     "SRASMC transposed+freeze": dict(color="tab:orange", lw=1.1, ls="-.", label="SRASMC transposed+freeze", zorder=3),
 }
+# A log axis cannot show an exact zero: errors below this are drawn on it, and the title says so.
+ERROR_FLOOR = 1e-12
 # The output axes show the reference's range with this much margin (of the move) either side;
 # a run that leaves it is marked where and when it does.
 MARGIN = 0.6
@@ -51,16 +53,22 @@ def _window(desired: np.ndarray, starts: list[float]) -> tuple[float, float]:
     return lo - MARGIN * span, hi + MARGIN * span
 
 
-def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, float], style: dict) -> None:
-    """Mark where a run leaves the output window (diverges), with the time."""
+def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, float], style: dict) -> str | None:
+    """Mark where a run leaves the output window (diverges); return the note for the axis."""
     outside = np.flatnonzero(~((x >= window[0]) & (x <= window[1])))
     if outside.size == 0:
-        return
+        return None
     k = int(outside[0])  # the runs start inside the window, so this is where one leaves it
     y = window[1] if (not np.isfinite(x[k]) or x[k] > window[1]) else window[0]
     a.plot([t[k]], [y], marker="X", ms=9, color=style.get("color", "k"), zorder=6, clip_on=False)
-    a.annotate(f"leaves at {t[k]:.2f} s", (t[k], y), textcoords="offset points", xytext=(6, -12 if y == window[1] else 6),
-               fontsize=7, color=style.get("color", "k"))
+    return f"{style.get('label', 'run')} leaves the axes at {t[k]:.2f} s"
+
+
+def _exit_notes(a: plt.Axes, notes: list[tuple[str, dict]]) -> None:
+    """One line per run that left, stacked in the corner (labels at the markers would overlap)."""
+    for i, (text, style) in enumerate(notes):
+        a.text(0.01, 0.97 - 0.07 * i, text, transform=a.transAxes, fontsize=7, va="top",
+               color=style.get("color", "k"), bbox=dict(facecolor="white", alpha=0.8, lw=0))
 
 
 def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, title: str, path: Path,
@@ -72,10 +80,14 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
         a, b = ax[row, 0], ax[row, 1]
         window = _window(desired.columns[f"{x}_d"], [float(run.columns[x][0]) for run, _ in curves])
         a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=4)
+        notes = []
         for run, style in curves:
             a.plot(t, run.columns[x], **style)
-            _mark_exit(a, t, run.columns[x], window, style)
+            note = _mark_exit(a, t, run.columns[x], window, style)
+            if note:
+                notes.append((note, style))
             b.plot(t, run.columns[u], **{**style, **(voltage_style or {})})
+        _exit_notes(a, notes)
         a.set_ylim(*window)
         a.set_ylabel(xl)
         b.set_ylabel(ul)
@@ -112,7 +124,7 @@ def errors_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
             st = STYLE[law]
             ax[row, 0].plot(t, c[f"s_{ch}"], **st)
             ax[row, 1].plot(t, c[f"e_{ch}"], **st)
-            ax[row, 2].semilogy(t, np.maximum(np.abs(c[f"e_{ch}"]), 1e-12), **st)
+            ax[row, 2].semilogy(t, np.maximum(np.abs(c[f"e_{ch}"]), ERROR_FLOOR), **st)
         ax[row, 0].set_ylabel(rf"$s_{name}$ [rad/s]")
         ax[row, 1].set_ylabel(rf"$e_{name}$ [rad]")
         ax[row, 2].set_ylabel(rf"$|e_{name}|$ [rad]")
@@ -121,7 +133,7 @@ def errors_figure(runs: dict[str, RunResult], title: str, path: Path) -> None:
             a.legend(loc="best", fontsize=7)
     ax[0, 0].set_title("sliding variable s = c e + de/dt")
     ax[0, 1].set_title("tracking error e = x - x_d")
-    ax[0, 2].set_title("|e| (log scale)")
+    ax[0, 2].set_title(f"|e| (log scale; below {ERROR_FLOOR:g} drawn at {ERROR_FLOOR:g})")
     _save(fig, ax[1], title, path)
 
 
