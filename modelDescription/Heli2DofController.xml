@@ -3,14 +3,24 @@
   fmiVersion="2.0"
   modelName="Heli2DofController"
   guid="@GUID@"
-  description="Tracking controller for the 2-DOF helicopter: SRASMC, eq. (11), or conventional SMC, eq. (4), of Dao Van Ba and Nguyen Viet Phuong, JMST 107 (2025) 24-31. Output is a direct function of the inputs; the adaptation integrates over each step under zero-order hold."
+  description="Tracking controller for the 2-DOF helicopter: SRASMC, eq. (11), or conventional SMC, eq. (4), of Dao Van Ba and Nguyen Viet Phuong, JMST 107 (2025) 24-31. Output is a direct function of the inputs. Co-Simulation: the adaptation integrates over each step under zero-order hold. Model Exchange: the estimates are continuous states with state events at the dead zone, saturation and singularity guard, and time events at the reference corners (SRASMC only)."
   author="Heli2DOF FMUs team"
   version="0.1.0"
   license="MIT"
   generationTool="heli2dof-fmus 0.1.0 (Rust)"
   generationDateAndTime="2026-12-13T00:00:00Z"
   variableNamingConvention="flat"
-  numberOfEventIndicators="0">
+  numberOfEventIndicators="4">
+
+  <ModelExchange
+    modelIdentifier="Heli2DofController"
+    needsExecutionTool="false"
+    completedIntegratorStepNotNeeded="true"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="true"
+    canGetAndSetFMUstate="true"
+    canSerializeFMUstate="true"
+    providesDirectionalDerivative="true"/>
 
   <CoSimulation
     modelIdentifier="Heli2DofController"
@@ -23,7 +33,7 @@
     canNotUseMemoryManagementFunctions="true"
     canGetAndSetFMUstate="true"
     canSerializeFMUstate="true"
-    providesDirectionalDerivative="false"/>
+    providesDirectionalDerivative="true"/>
 
   <UnitDefinitions>
     <Unit name="rad"><BaseUnit rad="1"/></Unit>
@@ -39,6 +49,7 @@
     <Unit name="s"><BaseUnit s="1"/></Unit>
     <Unit name="1/s"><BaseUnit s="-1"/></Unit>
     <Unit name="rad/(s2.V)"><BaseUnit kg="-1" m="-2" s="1" A="1" rad="1"/></Unit>
+    <Unit name="rad/(s3.V)"><BaseUnit kg="-1" m="-2" A="1" rad="1"/></Unit>
   </UnitDefinitions>
 
   <TypeDefinitions>
@@ -138,20 +149,20 @@
     <!-- 49 --><ScalarVariable name="sine_amp_theta" valueReference="48" causality="parameter" variability="tunable" initial="exact" description="Pitch amplitude of the sine reference"><Real declaredType="Angle" start="0.2"/></ScalarVariable>
     <!-- 50 --><ScalarVariable name="sine_amp_psi" valueReference="49" causality="parameter" variability="tunable" initial="exact" description="Yaw amplitude of the sine reference"><Real declaredType="Angle" start="0.2"/></ScalarVariable>
     <!-- 51 --><ScalarVariable name="sine_omega" valueReference="50" causality="parameter" variability="tunable" initial="exact" description="Angular frequency of the sine reference"><Real quantity="AngularVelocity" unit="rad/s" start="1"/></ScalarVariable>
-    <!-- 52 --><ScalarVariable name="W_hat_1_1" valueReference="51" causality="local" variability="discrete" initial="calculated" description="Estimate of W[1,1] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 53 --><ScalarVariable name="W_hat_1_2" valueReference="52" causality="local" variability="discrete" initial="calculated" description="Estimate of W[1,2] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 54 --><ScalarVariable name="W_hat_2_1" valueReference="53" causality="local" variability="discrete" initial="calculated" description="Estimate of W[2,1] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 55 --><ScalarVariable name="W_hat_2_2" valueReference="54" causality="local" variability="discrete" initial="calculated" description="Estimate of W[2,2] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 56 --><ScalarVariable name="W_hat_3_1" valueReference="55" causality="local" variability="discrete" initial="calculated" description="Estimate of W[3,1] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 57 --><ScalarVariable name="W_hat_3_2" valueReference="56" causality="local" variability="discrete" initial="calculated" description="Estimate of W[3,2] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 58 --><ScalarVariable name="W_hat_4_1" valueReference="57" causality="local" variability="discrete" initial="calculated" description="Estimate of W[4,1] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 59 --><ScalarVariable name="W_hat_4_2" valueReference="58" causality="local" variability="discrete" initial="calculated" description="Estimate of W[4,2] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 60 --><ScalarVariable name="W_hat_5_1" valueReference="59" causality="local" variability="discrete" initial="calculated" description="Estimate of W[5,1] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 61 --><ScalarVariable name="W_hat_5_2" valueReference="60" causality="local" variability="discrete" initial="calculated" description="Estimate of W[5,2] (eq. 11)"><Real /></ScalarVariable>
-    <!-- 62 --><ScalarVariable name="g_hat_1_1" valueReference="61" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[1,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
-    <!-- 63 --><ScalarVariable name="g_hat_1_2" valueReference="62" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[1,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
-    <!-- 64 --><ScalarVariable name="g_hat_2_1" valueReference="63" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[2,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
-    <!-- 65 --><ScalarVariable name="g_hat_2_2" valueReference="64" causality="local" variability="discrete" initial="calculated" description="Estimate of g0[2,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)"/></ScalarVariable>
+    <!-- 52 --><ScalarVariable name="W_hat_1_1" valueReference="51" causality="local" variability="continuous" initial="calculated" description="Estimate of W[1,1] (eq. 11)"><Real nominal="3.47"/></ScalarVariable>
+    <!-- 53 --><ScalarVariable name="W_hat_1_2" valueReference="52" causality="local" variability="continuous" initial="calculated" description="Estimate of W[1,2] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 54 --><ScalarVariable name="W_hat_2_1" valueReference="53" causality="local" variability="continuous" initial="calculated" description="Estimate of W[2,1] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 55 --><ScalarVariable name="W_hat_2_2" valueReference="54" causality="local" variability="continuous" initial="calculated" description="Estimate of W[2,2] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 56 --><ScalarVariable name="W_hat_3_1" valueReference="55" causality="local" variability="continuous" initial="calculated" description="Estimate of W[3,1] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 57 --><ScalarVariable name="W_hat_3_2" valueReference="56" causality="local" variability="continuous" initial="calculated" description="Estimate of W[3,2] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 58 --><ScalarVariable name="W_hat_4_1" valueReference="57" causality="local" variability="continuous" initial="calculated" description="Estimate of W[4,1] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 59 --><ScalarVariable name="W_hat_4_2" valueReference="58" causality="local" variability="continuous" initial="calculated" description="Estimate of W[4,2] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 60 --><ScalarVariable name="W_hat_5_1" valueReference="59" causality="local" variability="continuous" initial="calculated" description="Estimate of W[5,1] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 61 --><ScalarVariable name="W_hat_5_2" valueReference="60" causality="local" variability="continuous" initial="calculated" description="Estimate of W[5,2] (eq. 11)"><Real nominal="1"/></ScalarVariable>
+    <!-- 62 --><ScalarVariable name="g_hat_1_1" valueReference="61" causality="local" variability="continuous" initial="calculated" description="Estimate of g0[1,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)" nominal="1.02"/></ScalarVariable>
+    <!-- 63 --><ScalarVariable name="g_hat_1_2" valueReference="62" causality="local" variability="continuous" initial="calculated" description="Estimate of g0[1,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)" nominal="1.03"/></ScalarVariable>
+    <!-- 64 --><ScalarVariable name="g_hat_2_1" valueReference="63" causality="local" variability="continuous" initial="calculated" description="Estimate of g0[2,1] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)" nominal="1"/></ScalarVariable>
+    <!-- 65 --><ScalarVariable name="g_hat_2_2" valueReference="64" causality="local" variability="continuous" initial="calculated" description="Estimate of g0[2,2] (eq. 11)"><Real quantity="ControlGain" unit="rad/(s2.V)" nominal="1"/></ScalarVariable>
     <!-- 66 --><ScalarVariable name="law" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="Control law"><Enumeration declaredType="Law" start="1"/></ScalarVariable>
     <!-- 67 --><ScalarVariable name="g_law" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="Form of the g_hat adaptation law"><Enumeration declaredType="GLaw" start="1"/></ScalarVariable>
     <!-- 68 --><ScalarVariable name="reference" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="Reference source"><Enumeration declaredType="ReferenceKind" start="1"/></ScalarVariable>
@@ -159,19 +170,50 @@
     <!-- 70 --><ScalarVariable name="adapting" valueReference="69" causality="local" variability="discrete" initial="calculated" description="Whether the last step adapted W_hat and g_hat (false in the dead zone, when frozen or refused, and for SMC)"><Boolean/></ScalarVariable>
     <!-- 71 --><ScalarVariable name="saturated" valueReference="70" causality="local" variability="discrete" initial="calculated" description="Whether the current output is clamped to V_max"><Boolean/></ScalarVariable>
     <!-- 72 --><ScalarVariable name="refused_updates" valueReference="71" causality="local" variability="discrete" initial="calculated" description="Number of adaptation updates refused because g_hat would become (near-)singular or non-finite"><Integer/></ScalarVariable>
+    <!-- 73 --><ScalarVariable name="der_W_hat_1_1" valueReference="72" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[1,1] (eq. 11; zero outside the Adapting mode)"><Real derivative="52"/></ScalarVariable>
+    <!-- 74 --><ScalarVariable name="der_W_hat_1_2" valueReference="73" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[1,2] (eq. 11; zero outside the Adapting mode)"><Real derivative="53"/></ScalarVariable>
+    <!-- 75 --><ScalarVariable name="der_W_hat_2_1" valueReference="74" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[2,1] (eq. 11; zero outside the Adapting mode)"><Real derivative="54"/></ScalarVariable>
+    <!-- 76 --><ScalarVariable name="der_W_hat_2_2" valueReference="75" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[2,2] (eq. 11; zero outside the Adapting mode)"><Real derivative="55"/></ScalarVariable>
+    <!-- 77 --><ScalarVariable name="der_W_hat_3_1" valueReference="76" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[3,1] (eq. 11; zero outside the Adapting mode)"><Real derivative="56"/></ScalarVariable>
+    <!-- 78 --><ScalarVariable name="der_W_hat_3_2" valueReference="77" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[3,2] (eq. 11; zero outside the Adapting mode)"><Real derivative="57"/></ScalarVariable>
+    <!-- 79 --><ScalarVariable name="der_W_hat_4_1" valueReference="78" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[4,1] (eq. 11; zero outside the Adapting mode)"><Real derivative="58"/></ScalarVariable>
+    <!-- 80 --><ScalarVariable name="der_W_hat_4_2" valueReference="79" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[4,2] (eq. 11; zero outside the Adapting mode)"><Real derivative="59"/></ScalarVariable>
+    <!-- 81 --><ScalarVariable name="der_W_hat_5_1" valueReference="80" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[5,1] (eq. 11; zero outside the Adapting mode)"><Real derivative="60"/></ScalarVariable>
+    <!-- 82 --><ScalarVariable name="der_W_hat_5_2" valueReference="81" causality="local" variability="continuous" initial="calculated" description="Rate of W_hat[5,2] (eq. 11; zero outside the Adapting mode)"><Real derivative="61"/></ScalarVariable>
+    <!-- 83 --><ScalarVariable name="der_g_hat_1_1" valueReference="82" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[1,1] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="62"/></ScalarVariable>
+    <!-- 84 --><ScalarVariable name="der_g_hat_1_2" valueReference="83" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[1,2] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="63"/></ScalarVariable>
+    <!-- 85 --><ScalarVariable name="der_g_hat_2_1" valueReference="84" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[2,1] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="64"/></ScalarVariable>
+    <!-- 86 --><ScalarVariable name="der_g_hat_2_2" valueReference="85" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[2,2] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="65"/></ScalarVariable>
+    <!-- 87 --><ScalarVariable name="dead_zone_ramp" valueReference="86" causality="parameter" variability="tunable" initial="exact" description="Model Exchange only: the adaptation rates grow linearly from 0 at ||s|| = sigma to their full value at ||s|| = sigma + dead_zone_ramp, so that a variable-step solver sees a continuous right-hand side where the hard dead zone slides on its boundary; 0 = the hard dead zone of eq. (11) with a state event at ||s|| = sigma. Co-Simulation always uses the hard dead zone."><Real declaredType="SlidingVariable" start="0.001" min="0"/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
     <Outputs>
-      <Unknown index="11" dependencies="1 2 3 4 5 6 7 8 9 10" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
-      <Unknown index="12" dependencies="1 2 3 4 5 6 7 8 9 10" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
-      <Unknown index="13" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
-      <Unknown index="14" dependencies="2 4 6 8" dependenciesKind="dependent dependent dependent dependent"/>
-      <Unknown index="15" dependencies="1 5" dependenciesKind="dependent dependent"/>
-      <Unknown index="16" dependencies="2 6" dependenciesKind="dependent dependent"/>
-      <Unknown index="17" dependencies="5" dependenciesKind="dependent"/>
-      <Unknown index="18" dependencies="6" dependenciesKind="dependent"/>
+      <Unknown index="11" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="12" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="13" dependencies="1 3 5 7" dependenciesKind="tunable constant tunable constant"/>
+      <Unknown index="14" dependencies="2 4 6 8" dependenciesKind="tunable constant tunable constant"/>
+      <Unknown index="15" dependencies="1 5" dependenciesKind="constant constant"/>
+      <Unknown index="16" dependencies="2 6" dependenciesKind="constant constant"/>
+      <Unknown index="17" dependencies="5" dependenciesKind="constant"/>
+      <Unknown index="18" dependencies="6" dependenciesKind="constant"/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="73" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="75" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="77" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="79" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="81" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="74" dependencies="1 2 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="76" dependencies="2 3 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="78" dependencies="1 2 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="80" dependencies="2 4 6 8" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="82" dependencies="1 2 3 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="83" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="85" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="84" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="86" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="11"/>
       <Unknown index="12"/>
@@ -181,6 +223,34 @@
       <Unknown index="16"/>
       <Unknown index="17"/>
       <Unknown index="18"/>
+      <Unknown index="52"/>
+      <Unknown index="53"/>
+      <Unknown index="54"/>
+      <Unknown index="55"/>
+      <Unknown index="56"/>
+      <Unknown index="57"/>
+      <Unknown index="58"/>
+      <Unknown index="59"/>
+      <Unknown index="60"/>
+      <Unknown index="61"/>
+      <Unknown index="62"/>
+      <Unknown index="63"/>
+      <Unknown index="64"/>
+      <Unknown index="65"/>
+      <Unknown index="73"/>
+      <Unknown index="74"/>
+      <Unknown index="75"/>
+      <Unknown index="76"/>
+      <Unknown index="77"/>
+      <Unknown index="78"/>
+      <Unknown index="79"/>
+      <Unknown index="80"/>
+      <Unknown index="81"/>
+      <Unknown index="82"/>
+      <Unknown index="83"/>
+      <Unknown index="84"/>
+      <Unknown index="85"/>
+      <Unknown index="86"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

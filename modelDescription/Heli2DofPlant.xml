@@ -3,7 +3,7 @@
   fmiVersion="2.0"
   modelName="Heli2DofPlant"
   guid="@GUID@"
-  description="2-DOF helicopter (pitch theta, yaw psi), eq. (1) of Dao Van Ba and Nguyen Viet Phuong, JMST 107 (2025) 24-31. RK4 with held inputs; sinusoidal disturbance evaluated inside the integrator."
+  description="2-DOF helicopter (pitch theta, yaw psi), eq. (1) of Dao Van Ba and Nguyen Viet Phuong, JMST 107 (2025) 24-31. Co-Simulation: RK4 with held inputs, the sinusoidal disturbance evaluated inside the integrator. Model Exchange: the four states and their derivatives, for the host's solver."
   author="Heli2DOF FMUs team"
   version="0.1.0"
   license="MIT"
@@ -11,6 +11,16 @@
   generationDateAndTime="2026-12-13T00:00:00Z"
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
+
+  <ModelExchange
+    modelIdentifier="Heli2DofPlant"
+    needsExecutionTool="false"
+    completedIntegratorStepNotNeeded="true"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="true"
+    canGetAndSetFMUstate="true"
+    canSerializeFMUstate="true"
+    providesDirectionalDerivative="true"/>
 
   <CoSimulation
     modelIdentifier="Heli2DofPlant"
@@ -23,7 +33,7 @@
     canNotUseMemoryManagementFunctions="true"
     canGetAndSetFMUstate="true"
     canSerializeFMUstate="true"
-    providesDirectionalDerivative="false"/>
+    providesDirectionalDerivative="true"/>
 
   <UnitDefinitions>
     <Unit name="rad"><BaseUnit rad="1"/></Unit>
@@ -71,10 +81,10 @@
   <DefaultExperiment startTime="0" stopTime="10" stepSize="0.001" tolerance="1e-10"/>
 
   <ModelVariables>
-    <!-- 1 --><ScalarVariable name="theta" valueReference="0" causality="output" variability="continuous" initial="calculated" description="Pitch angle from the horizontal, nose up positive"><Real declaredType="Angle"/></ScalarVariable>
-    <!-- 2 --><ScalarVariable name="psi" valueReference="1" causality="output" variability="continuous" initial="calculated" description="Yaw angle"><Real declaredType="Angle"/></ScalarVariable>
-    <!-- 3 --><ScalarVariable name="dtheta" valueReference="2" causality="output" variability="continuous" initial="calculated" description="Pitch rate"><Real declaredType="AngularVelocity"/></ScalarVariable>
-    <!-- 4 --><ScalarVariable name="dpsi" valueReference="3" causality="output" variability="continuous" initial="calculated" description="Yaw rate"><Real declaredType="AngularVelocity"/></ScalarVariable>
+    <!-- 1 --><ScalarVariable name="theta" valueReference="0" causality="output" variability="continuous" initial="calculated" description="Pitch angle from the horizontal, nose up positive"><Real declaredType="Angle" nominal="1"/></ScalarVariable>
+    <!-- 2 --><ScalarVariable name="psi" valueReference="1" causality="output" variability="continuous" initial="calculated" description="Yaw angle"><Real declaredType="Angle" nominal="1"/></ScalarVariable>
+    <!-- 3 --><ScalarVariable name="dtheta" valueReference="2" causality="output" variability="continuous" initial="calculated" description="Pitch rate"><Real declaredType="AngularVelocity" derivative="1" nominal="1"/></ScalarVariable>
+    <!-- 4 --><ScalarVariable name="dpsi" valueReference="3" causality="output" variability="continuous" initial="calculated" description="Yaw rate"><Real declaredType="AngularVelocity" derivative="2" nominal="1"/></ScalarVariable>
     <!-- 5 --><ScalarVariable name="Vp" valueReference="4" causality="input" variability="continuous" description="Pitch motor voltage (clamped to +-V_max inside the plant)"><Real declaredType="Voltage" start="0"/></ScalarVariable>
     <!-- 6 --><ScalarVariable name="Vy" valueReference="5" causality="input" variability="continuous" description="Yaw motor voltage (clamped to +-V_max inside the plant)"><Real declaredType="Voltage" start="0"/></ScalarVariable>
     <!-- 7 --><ScalarVariable name="d_theta" valueReference="6" causality="input" variability="continuous" description="External additive pitch disturbance, held over a step"><Real declaredType="AngularAcceleration" start="0"/></ScalarVariable>
@@ -102,20 +112,30 @@
     <!-- 29 --><ScalarVariable name="integrator" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="Integration method"><Enumeration declaredType="Integrator" start="3"/></ScalarVariable>
     <!-- 30 --><ScalarVariable name="Vp_applied" valueReference="29" causality="local" variability="continuous" initial="calculated" description="Pitch voltage after clamping to V_max"><Real declaredType="Voltage"/></ScalarVariable>
     <!-- 31 --><ScalarVariable name="Vy_applied" valueReference="30" causality="local" variability="continuous" initial="calculated" description="Yaw voltage after clamping to V_max"><Real declaredType="Voltage"/></ScalarVariable>
+    <!-- 32 --><ScalarVariable name="ddtheta" valueReference="31" causality="local" variability="continuous" initial="calculated" description="Pitch acceleration, eq. (1), at the current state, inputs and time"><Real declaredType="AngularAcceleration" derivative="3"/></ScalarVariable>
+    <!-- 33 --><ScalarVariable name="ddpsi" valueReference="32" causality="local" variability="continuous" initial="calculated" description="Yaw acceleration, eq. (1), at the current state, inputs and time"><Real declaredType="AngularAcceleration" derivative="4"/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
     <Outputs>
-      <Unknown index="1" dependencies=""/>
-      <Unknown index="2" dependencies=""/>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="4" dependencies=""/>
+      <Unknown index="1" dependencies="1" dependenciesKind="constant"/>
+      <Unknown index="2" dependencies="2" dependenciesKind="constant"/>
+      <Unknown index="3" dependencies="3" dependenciesKind="constant"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="constant"/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="3" dependencies="3" dependenciesKind="constant"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="constant"/>
+      <Unknown index="32" dependencies="1 3 4 5 6 7" dependenciesKind="dependent fixed dependent dependent dependent constant"/>
+      <Unknown index="33" dependencies="1 3 4 5 6 8" dependenciesKind="dependent dependent dependent dependent dependent constant"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="1" dependencies="21" dependenciesKind="dependent"/>
       <Unknown index="2" dependencies="22" dependenciesKind="dependent"/>
       <Unknown index="3" dependencies="23" dependenciesKind="dependent"/>
       <Unknown index="4" dependencies="24" dependenciesKind="dependent"/>
+      <Unknown index="32"/>
+      <Unknown index="33"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

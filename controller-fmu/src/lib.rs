@@ -1,10 +1,14 @@
 //! `Heli2DofController`: SRASMC (eq. 11) or conventional SMC (eq. 4).
 //!
-//! The output is a direct function of the inputs at the communication point; over a step the
-//! inputs and the output are held and the adaptation law is integrated exactly under that hold.
+//! The output is a direct function of the inputs. In Co-Simulation the inputs and the output are
+//! held over a step and the adaptation law is integrated exactly under that hold. In Model
+//! Exchange the estimates are continuous states integrated by the host; the rules that refuse or
+//! freeze an update in Co-Simulation become modes switched at state events
+//! (`heli::continuous`), and the reference's corners are time events.
 #![deny(unsafe_code)]
 
-use fmi2_export::{FmuModel, Log, Values};
+use fmi2_export::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log, Values};
+use heli::continuous::{self, ContinuousAdaptation, Mode};
 use heli::control::{
     Adaptation, ControlOutput, ControllerConfig, Estimates, GLaw, Gains, Law, Measurement,
 };
@@ -29,7 +33,21 @@ pub struct Controller {
     /// The output computed at the current communication point (what the step holds).
     last: ControlOutput,
     refused: i32,
+    /// Model Exchange: the adaptation mode between events, the sign of det ĝ0 at the start, and
+    /// the event indicators of the last `calculate`.
+    mode: Mode,
+    det_sign: f64,
+    z: [f64; continuous::EVENT_INDICATORS],
+    ramp: f64,
+    /// Times of the recent mode switches: too many too close together is a chattering switch.
+    switches: [f64; SWITCH_WINDOW],
+    n_switches: u64,
 }
+
+/// More than this many mode switches within [`SWITCH_SPAN`] seconds of model time is refused
+/// rather than ground through (a hard switch sliding on its boundary).
+const SWITCH_WINDOW: usize = 32;
+const SWITCH_SPAN: f64 = 1e-3;
 
 /// The locals mirroring Ŵ and ĝ0, in nalgebra's column-major storage order.
 const W_HAT: [u32; 10] = [
@@ -45,6 +63,119 @@ const W_HAT: [u32; 10] = [
     vr::W_HAT_5_2,
 ];
 const G_HAT: [u32; 4] = [vr::G_HAT_1_1, vr::G_HAT_2_1, vr::G_HAT_1_2, vr::G_HAT_2_2];
+/// Their rates, in the same order.
+const DER_W_HAT: [u32; 10] = [
+    vr::DER_W_HAT_1_1,
+    vr::DER_W_HAT_2_1,
+    vr::DER_W_HAT_3_1,
+    vr::DER_W_HAT_4_1,
+    vr::DER_W_HAT_5_1,
+    vr::DER_W_HAT_1_2,
+    vr::DER_W_HAT_2_2,
+    vr::DER_W_HAT_3_2,
+    vr::DER_W_HAT_4_2,
+    vr::DER_W_HAT_5_2,
+];
+const DER_G_HAT: [u32; 4] = [
+    vr::DER_G_HAT_1_1,
+    vr::DER_G_HAT_2_1,
+    vr::DER_G_HAT_1_2,
+    vr::DER_G_HAT_2_2,
+];
+
+/// The knowns of the directional derivative in `heli::continuous::KNOWNS` order.
+const KNOWNS: [u32; continuous::KNOWNS] = [
+    vr::THETA,
+    vr::PSI,
+    vr::DTHETA,
+    vr::DPSI,
+    vr::THETA_REF,
+    vr::PSI_REF,
+    vr::DTHETA_REF,
+    vr::DPSI_REF,
+    vr::DDTHETA_REF,
+    vr::DDPSI_REF,
+    W_HAT[0],
+    W_HAT[1],
+    W_HAT[2],
+    W_HAT[3],
+    W_HAT[4],
+    W_HAT[5],
+    W_HAT[6],
+    W_HAT[7],
+    W_HAT[8],
+    W_HAT[9],
+    G_HAT[0],
+    G_HAT[1],
+    G_HAT[2],
+    G_HAT[3],
+];
+const UNKNOWNS: [u32; 22] = [
+    vr::VP,
+    vr::VY,
+    vr::S_THETA,
+    vr::S_PSI,
+    vr::E_THETA,
+    vr::E_PSI,
+    vr::THETA_D,
+    vr::PSI_D,
+    DER_W_HAT[0],
+    DER_W_HAT[1],
+    DER_W_HAT[2],
+    DER_W_HAT[3],
+    DER_W_HAT[4],
+    DER_W_HAT[5],
+    DER_W_HAT[6],
+    DER_W_HAT[7],
+    DER_W_HAT[8],
+    DER_W_HAT[9],
+    DER_G_HAT[0],
+    DER_G_HAT[1],
+    DER_G_HAT[2],
+    DER_G_HAT[3],
+];
+
+/// An entry of a small matrix (0 outside it).
+fn at<const R: usize, const C: usize>(
+    m: &heli::nalgebra::SMatrix<f64, R, C>,
+    i: usize,
+    k: usize,
+) -> f64 {
+    m.get((i, k)).copied().unwrap_or(0.0)
+}
+
+fn read_estimates(v: &Values) -> Estimates {
+    let mut est = Estimates {
+        w: heli::Mat5x2::zeros(),
+        g: heli::Mat2::zeros(),
+    };
+    for (x, r) in est.w.iter_mut().zip(W_HAT.iter()) {
+        *x = v.r(*r);
+    }
+    for (x, r) in est.g.iter_mut().zip(G_HAT.iter()) {
+        *x = v.r(*r);
+    }
+    est
+}
+
+fn measurement(v: &Values) -> Measurement {
+    Measurement {
+        x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
+        dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
+    }
+}
+
+/// Where the built-in reference has a corner (a jump of the reference or of one of the
+/// derivatives the controller uses): the time events of Model Exchange.
+fn corners(source: &Option<Reference>) -> [Option<f64>; 2] {
+    match source {
+        None => [None, None],
+        Some(r) => match r.kind {
+            RefKind::MinimumJerk => [Some(r.start), Some(r.start + r.duration)],
+            RefKind::Step | RefKind::Sine => [Some(r.start), None],
+        },
+    }
+}
 
 fn nominal(v: &Values) -> PlantParams {
     PlantParams {
@@ -142,6 +273,22 @@ fn write_estimates(v: &mut Values, est: &Estimates) {
 }
 
 impl Controller {
+    /// The adaptation mode the rates are reported in: in Model Exchange the mode of the last
+    /// event; in Co-Simulation what the next step would do, short of its singularity check.
+    fn mode_at(
+        &self,
+        me: bool,
+        ad: &ContinuousAdaptation,
+        est: &Estimates,
+        out: &ControlOutput,
+    ) -> Mode {
+        if me {
+            self.mode
+        } else {
+            ad.mode(Mode::Adapting, est, out)
+        }
+    }
+
     fn validated(v: &Values) -> Result<(ControllerConfig, Estimates, f64), String> {
         let cfg = config(v)?;
         cfg.gains.validate()?;
@@ -174,6 +321,12 @@ impl FmuModel for Controller {
             est,
             last: ControlOutput::default(),
             refused: 0,
+            mode: Mode::DeadZone,
+            det_sign: 1.0,
+            z: [1.0; continuous::EVENT_INDICATORS],
+            ramp: 1e-3,
+            switches: [f64::NEG_INFINITY; SWITCH_WINDOW],
+            n_switches: 0,
         }
     }
 
@@ -182,6 +335,7 @@ impl FmuModel for Controller {
         cfg.gains.validate()?;
         self.cfg = cfg;
         self.reference = reference_source(v)?;
+        self.ramp = v.r(vr::DEAD_ZONE_RAMP);
         Ok(())
     }
 
@@ -194,6 +348,12 @@ impl FmuModel for Controller {
             det_min,
             last: ControlOutput::default(),
             refused: 0,
+            mode: Mode::DeadZone,
+            det_sign: est.g.determinant().signum(),
+            z: [1.0; continuous::EVENT_INDICATORS],
+            ramp: v.r(vr::DEAD_ZONE_RAMP),
+            switches: [f64::NEG_INFINITY; SWITCH_WINDOW],
+            n_switches: 0,
         };
         write_estimates(v, &est);
         v.set_i(vr::REFUSED_UPDATES, 0);
@@ -208,36 +368,68 @@ impl FmuModel for Controller {
         Ok(())
     }
 
-    fn calculate(
-        &mut self,
-        v: &mut Values,
-        t: f64,
-        initializing: bool,
-        _log: &mut Log,
-    ) -> Result<(), String> {
+    const STATES: &'static [u32] = md::STATES;
+    const DERIVATIVES: &'static [u32] = md::DERIVATIVES;
+    const EVENT_INDICATORS: usize = md::EVENT_INDICATORS;
+
+    fn calculate(&mut self, v: &mut Values, ctx: Ctx, _log: &mut Log) -> Result<(), String> {
+        let t = ctx.time;
         // In initialization mode parameters may still change: read them; afterwards use the
         // cached ones (by reference: they are a few hundred bytes).
         let fresh;
-        let (cfg, source) = if initializing {
+        let (cfg, source) = if ctx.initializing {
             fresh = (config(v)?, reference_source(v)?);
             (&fresh.0, &fresh.1)
         } else {
             (&self.cfg, &self.reference)
         };
-        let mut est = self.est;
-        if initializing {
+        let me = ctx.interface == Interface::ModelExchange;
+        let est = if ctx.initializing {
             // The nominal parameters may still change in initialization mode: show the
             // estimates and output they imply without committing to them yet.
-            est = Estimates::nominal(&cfg.p_nom);
-        }
-        let m = Measurement {
-            x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
-            dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
+            Estimates::nominal(&cfg.p_nom)
+        } else if me {
+            // The host owns the continuous states.
+            read_estimates(v)
+        } else {
+            self.est
         };
+        let m = measurement(v);
         let r = reference_at(source, v, t);
         let out = cfg
             .output(&est, &m, &r)
             .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;
+        let ad = ContinuousAdaptation {
+            cfg,
+            det_min: self.det_min,
+            det_sign: self.det_sign,
+            ramp: if ctx.initializing {
+                v.r(vr::DEAD_ZONE_RAMP)
+            } else {
+                self.ramp
+            },
+        };
+        let mode = self.mode_at(me, &ad, &est, &out);
+        let (dw, dg) = ad.rates(mode, &out);
+        // Everything is computed before anything is written: a failure changes nothing.
+        let z = if me {
+            let raw = continuous::unclamped(cfg, &est, &m, &r)
+                .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;
+            Some(ad.indicators(mode, &est, &out, &raw))
+        } else {
+            None
+        };
+        let finite = dw.iter().chain(dg.iter()).all(|x| x.is_finite());
+        if me && !finite {
+            return Err(format!("the adaptation rates are not finite at t = {t}"));
+        }
+        // In Co-Simulation the step refuses such an update (refused_updates); the rates shown
+        // are then 0, because a value table never holds a non-finite number.
+        let (dw, dg) = if finite {
+            (dw, dg)
+        } else {
+            (heli::Mat5x2::zeros(), heli::Mat2::zeros())
+        };
         v.set_r(vr::VP, out.u.x);
         v.set_r(vr::VY, out.u.y);
         v.set_r(vr::S_THETA, out.s.x);
@@ -247,11 +439,140 @@ impl FmuModel for Controller {
         v.set_r(vr::THETA_D, r.x.x);
         v.set_r(vr::PSI_D, r.x.y);
         v.set_b(vr::SATURATED, out.saturated);
-        if initializing {
+        if ctx.initializing {
             write_estimates(v, &est);
+        }
+        for (r, x) in DER_W_HAT
+            .iter()
+            .zip(dw.iter())
+            .chain(DER_G_HAT.iter().zip(dg.iter()))
+        {
+            v.set_r(*r, *x);
+        }
+        if let Some(z) = z {
+            self.z = z;
         }
         self.last = out;
         Ok(())
+    }
+
+    fn model_exchange_supported(&self, _v: &Values) -> Result<(), String> {
+        match self.cfg.law {
+            Law::Srasmc => Ok(()),
+            Law::Smc => Err("law = smc is not available in Model Exchange: the sign(s) of eq. (4) makes the right-hand side discontinuous on s = 0, where the closed loop slides, so a variable-step solver would stop at an event every few microseconds (or step over the switching and integrate something else). Use the Co-Simulation interface, whose fixed step is the paper's sampled SMC, or law = srasmc".into()),
+        }
+    }
+
+    fn event_indicators(&self, z: &mut [f64]) {
+        for (o, x) in z.iter_mut().zip(self.z.iter()) {
+            *o = *x;
+        }
+    }
+
+    fn event_update(
+        &mut self,
+        v: &mut Values,
+        t: f64,
+        log: &mut Log,
+    ) -> Result<EventUpdate, String> {
+        let est = read_estimates(v);
+        let out = self.last;
+        let ad = ContinuousAdaptation {
+            cfg: &self.cfg,
+            det_min: self.det_min,
+            det_sign: self.det_sign,
+            ramp: self.ramp,
+        };
+        let before = self.mode;
+        let mode = ad.mode(before, &est, &out);
+        if mode == Mode::Refused && before != Mode::Refused {
+            if self.refused == 0 {
+                log.warning(format!(
+                    "t = {t}: det(g_hat) reached the singularity guard ({:.3e}) with the adaptation driving it further down; adaptation is off until it would move g_hat away again (counted in refused_updates; logged once)",
+                    self.det_min
+                ));
+            }
+            self.refused = self.refused.saturating_add(1);
+        }
+        if mode != before {
+            let slot = (self.n_switches % SWITCH_WINDOW as u64) as usize;
+            let oldest = self
+                .switches
+                .get(slot)
+                .copied()
+                .unwrap_or(f64::NEG_INFINITY);
+            if t - oldest < SWITCH_SPAN {
+                return Err(format!(
+                    "t = {t}: the adaptation mode switched {SWITCH_WINDOW} times within {} s (now {before:?} -> {mode:?}): the closed loop slides on a switching surface, which a variable-step solver can only grind through; with dead_zone_ramp = {} set it > 0 (the dead zone), or switch freeze_when_saturated off",
+                    t - oldest,
+                    self.ramp
+                ));
+            }
+            if let Some(s) = self.switches.get_mut(slot) {
+                *s = t;
+            }
+            self.n_switches += 1;
+            log.event(format!("t = {t}: adaptation mode {before:?} -> {mode:?}"));
+        }
+        self.mode = mode;
+        v.set_b(vr::ADAPTING, mode == Mode::Adapting);
+        v.set_i(vr::REFUSED_UPDATES, self.refused);
+        let next = corners(&self.reference)
+            .into_iter()
+            .flatten()
+            .filter(|c| *c > t)
+            .reduce(f64::min);
+        Ok(EventUpdate {
+            states_changed: false,
+            next_event_time: next,
+        })
+    }
+
+    fn jacobian(&self, v: &Values, ctx: Ctx) -> Result<Jacobian, String> {
+        let me = ctx.interface == Interface::ModelExchange;
+        let est = if me { read_estimates(v) } else { self.est };
+        let m = measurement(v);
+        let external = self.reference.is_none();
+        let r = reference_at(&self.reference, v, ctx.time);
+        let j = self
+            .cfg
+            .output_jacobian(&est, &m, &r)
+            .map_err(|e| format!("no finite control output ({e:?}) at t = {}", ctx.time))?;
+        let ad = ContinuousAdaptation {
+            cfg: &self.cfg,
+            det_min: self.det_min,
+            det_sign: self.det_sign,
+            ramp: self.ramp,
+        };
+        let mode = self.mode_at(me, &ad, &est, &j.out);
+        let jr = ad.rates_jacobian(mode, &j, &m);
+        let n = KNOWNS.len();
+        let mut data = vec![0.0; UNKNOWNS.len() * n];
+        for (k, d) in data.iter_mut().enumerate() {
+            let (row, col) = (k / n, k % n);
+            // The reference inputs only act when the reference is external.
+            if !external && (continuous::K_REF..continuous::K_W).contains(&col) {
+                continue;
+            }
+            *d = match row {
+                0 | 1 => at(&j.du, row, col),
+                2 | 3 => at(&j.ds, row - 2, col),
+                4 | 5 => at(&j.de, row - 4, col),
+                6 | 7 => {
+                    if external && col == continuous::K_REF + row - 6 {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }
+                _ => at(&jr, row - 8, col),
+            };
+        }
+        Ok(Jacobian {
+            unknowns: &UNKNOWNS,
+            knowns: &KNOWNS,
+            data,
+        })
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, log: &mut Log) -> Result<(), String> {
@@ -295,6 +616,14 @@ mod tests {
             ),
             (0.3, 0.5, 1.0)
         );
+    }
+
+    #[test]
+    fn state_vector_is_the_estimates_in_storage_order() {
+        let states: Vec<u32> = W_HAT.iter().chain(G_HAT.iter()).copied().collect();
+        assert_eq!(md::STATES, states.as_slice());
+        let ders: Vec<u32> = DER_W_HAT.iter().chain(DER_G_HAT.iter()).copied().collect();
+        assert_eq!(md::DERIVATIVES, ders.as_slice());
     }
 
     #[test]

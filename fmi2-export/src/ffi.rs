@@ -4,7 +4,7 @@
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
 use crate::instance::{CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING, Fail, Instance, Res};
-use crate::model::FmuModel;
+use crate::model::{FmuModel, Interface};
 use crate::state::{self, State};
 use crate::types::*;
 use std::ffi::{CStr, c_char, c_int};
@@ -81,6 +81,18 @@ unsafe fn call<M: FmuModel>(
     mask: u32,
     f: impl FnOnce(&mut Instance<M>) -> Res,
 ) -> Status {
+    unsafe { call_for::<M>(c, fname, None, mask, f) }
+}
+
+/// [`call`] for a function of one interface only: an instance of the other is refused with a
+/// message naming both, before the state check.
+unsafe fn call_for<M: FmuModel>(
+    c: fmi2Component,
+    fname: &str,
+    only: Option<Interface>,
+    mask: u32,
+    f: impl FnOnce(&mut Instance<M>) -> Res,
+) -> Status {
     // SAFETY: see `instance`.
     let Some(inst) = (unsafe { instance::<M>(c) }) else {
         // Nothing to log through: without a valid instance there is no logger.
@@ -94,6 +106,14 @@ unsafe fn call<M: FmuModel>(
         );
     }
     let r = catch_unwind(AssertUnwindSafe(|| {
+        if let Some(want) = only
+            && want != inst.core.interface
+        {
+            return Err(Fail::refuse(format!(
+                "{fname} is a {want:?} function; this instance was instantiated for {:?}",
+                inst.core.interface
+            )));
+        }
         inst.check_state(fname, mask).and_then(|()| f(inst))
     }));
     match r {
@@ -181,12 +201,21 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
         if name.is_empty() {
             return fail("instanceName is NULL or empty".into());
         }
-        if fmu_type != FMI2_COSIMULATION {
-            return fail(format!(
-                "fmuType {fmu_type} requested; {} is a Co-Simulation FMU only",
-                M::MODEL_IDENTIFIER
-            ));
-        }
+        let interface = match fmu_type {
+            FMI2_COSIMULATION => Interface::CoSimulation,
+            FMI2_MODEL_EXCHANGE if !M::STATES.is_empty() => Interface::ModelExchange,
+            _ => {
+                return fail(format!(
+                    "fmuType {fmu_type} requested; {} supports {}",
+                    M::MODEL_IDENTIFIER,
+                    if M::STATES.is_empty() {
+                        "fmi2CoSimulation (1) only"
+                    } else {
+                        "fmi2ModelExchange (0) and fmi2CoSimulation (1)"
+                    }
+                ));
+            }
+        };
         // SAFETY: host string.
         let g = unsafe { string(guid) }.unwrap_or_default();
         if g != M::GUID {
@@ -195,7 +224,7 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
                 M::GUID
             ));
         }
-        let inst = Box::new(Instance::<M>::new(&name, cb, logging_on != 0));
+        let inst = Box::new(Instance::<M>::new(&name, interface, cb, logging_on != 0));
         Box::into_raw(inst) as fmi2Component
     }));
     r.unwrap_or(std::ptr::null_mut())
@@ -446,22 +475,24 @@ pub unsafe fn fmi2DeSerializeFMUstate<M: FmuModel>(
 
 pub unsafe fn fmi2GetDirectionalDerivative<M: FmuModel>(
     c: fmi2Component,
-    _u: *const fmi2ValueReference,
-    _nu: usize,
-    _k: *const fmi2ValueReference,
-    _nk: usize,
-    _dk: *const fmi2Real,
-    _du: *mut fmi2Real,
+    u: *const fmi2ValueReference,
+    nu: usize,
+    k: *const fmi2ValueReference,
+    nk: usize,
+    dk: *const fmi2Real,
+    du: *mut fmi2Real,
 ) -> Status {
     unsafe {
         call::<M>(
             c,
             "fmi2GetDirectionalDerivative",
             state::DIRECTIONAL_DERIVATIVE,
-            |_| {
-                Err(Fail::refuse(
-                    "not supported (providesDirectionalDerivative=\"false\")",
-                ))
+            |i| {
+                let u = slice(u, nu, "vUnknown_ref[]")?;
+                let k = slice(k, nk, "vKnown_ref[]")?;
+                let dk = slice(dk, nk, "dvKnown[]")?;
+                let du = slice_mut(du, nu, "dvUnknown[]")?;
+                i.directional_derivative(u, k, dk, du)
             },
         )
     }
@@ -475,9 +506,10 @@ pub unsafe fn fmi2SetRealInputDerivatives<M: FmuModel>(
     _value: *const fmi2Real,
 ) -> Status {
     unsafe {
-        call::<M>(
+        call_for::<M>(
             c,
             "fmi2SetRealInputDerivatives",
+            CS,
             state::SET_INPUT_DERIVATIVES,
             |_| {
                 Err(Fail::refuse(
@@ -496,9 +528,10 @@ pub unsafe fn fmi2GetRealOutputDerivatives<M: FmuModel>(
     _value: *mut fmi2Real,
 ) -> Status {
     unsafe {
-        call::<M>(
+        call_for::<M>(
             c,
             "fmi2GetRealOutputDerivatives",
+            CS,
             state::GET_OUTPUT_DERIVATIVES,
             |_| {
                 Err(Fail::refuse(
@@ -515,12 +548,12 @@ pub unsafe fn fmi2DoStep<M: FmuModel>(
     h: fmi2Real,
     _no_set_prior: fmi2Boolean,
 ) -> Status {
-    unsafe { call::<M>(c, "fmi2DoStep", state::DO_STEP, |i| i.do_step(t, h)) }
+    unsafe { call_for::<M>(c, "fmi2DoStep", CS, state::DO_STEP, |i| i.do_step(t, h)) }
 }
 
 pub unsafe fn fmi2CancelStep<M: FmuModel>(c: fmi2Component) -> Status {
     // Steps are synchronous, so the instance is never in StepInProgress: the state check fails.
-    unsafe { call::<M>(c, "fmi2CancelStep", state::CANCEL_STEP, |_| Ok(())) }
+    unsafe { call_for::<M>(c, "fmi2CancelStep", CS, state::CANCEL_STEP, |_| Ok(())) }
 }
 
 /// The fmi2Get*Status functions: `pick` answers a status kind for the instance, or `None`
@@ -533,7 +566,7 @@ unsafe fn status<M: FmuModel, T>(
     pick: impl FnOnce(&Instance<M>, c_int) -> Option<T>,
 ) -> Status {
     unsafe {
-        call::<M>(c, fname, state::GET_STATUS, |i| {
+        call_for::<M>(c, fname, CS, state::GET_STATUS, |i| {
             if value.is_null() {
                 return Err(Fail::refuse("value is NULL"));
             }
@@ -605,15 +638,159 @@ pub unsafe fn fmi2GetStringStatus<M: FmuModel>(
     unsafe { status::<M, _>(c, "fmi2GetStringStatus", kind, value, |_, _| None) }
 }
 
-/// Model Exchange entry points: exported so that importers resolving every fmi2 symbol load
-/// the library, but this is a Co-Simulation-only FMU.
-pub unsafe fn model_exchange_stub<M: FmuModel>(c: fmi2Component, fname: &str) -> Status {
+const CS: Option<Interface> = Some(Interface::CoSimulation);
+const ME: Option<Interface> = Some(Interface::ModelExchange);
+
+pub unsafe fn fmi2EnterEventMode<M: FmuModel>(c: fmi2Component) -> Status {
     unsafe {
-        call::<M>(c, fname, u32::MAX, |_| {
-            Err(Fail::refuse(format!(
-                "{} is a Co-Simulation FMU: Model Exchange functions are not available",
-                M::MODEL_IDENTIFIER
-            )))
+        call_for::<M>(c, "fmi2EnterEventMode", ME, state::ENTER_EVENT_MODE, |i| {
+            i.enter_event_mode()
         })
+    }
+}
+
+pub unsafe fn fmi2NewDiscreteStates<M: FmuModel>(c: fmi2Component, info: *mut EventInfo) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2NewDiscreteStates",
+            ME,
+            state::NEW_DISCRETE_STATES,
+            |i| {
+                if info.is_null() {
+                    return Err(Fail::refuse("fmi2EventInfo is NULL"));
+                }
+                let up = i.new_discrete_states()?;
+                *info = EventInfo {
+                    new_discrete_states_needed: 0,
+                    terminate_simulation: 0,
+                    nominals_of_continuous_states_changed: 0,
+                    values_of_continuous_states_changed: fmi2Boolean::from(up.states_changed),
+                    next_event_time_defined: fmi2Boolean::from(up.next_event_time.is_some()),
+                    next_event_time: up.next_event_time.unwrap_or(0.0),
+                };
+                Ok(())
+            },
+        )
+    }
+}
+
+pub unsafe fn fmi2EnterContinuousTimeMode<M: FmuModel>(c: fmi2Component) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2EnterContinuousTimeMode",
+            ME,
+            state::ENTER_CONTINUOUS_TIME_MODE,
+            |i| i.enter_continuous_time_mode(),
+        )
+    }
+}
+
+pub unsafe fn fmi2CompletedIntegratorStep<M: FmuModel>(
+    c: fmi2Component,
+    _no_set_prior: fmi2Boolean,
+    enter_event_mode: *mut fmi2Boolean,
+    terminate: *mut fmi2Boolean,
+) -> Status {
+    // Nothing happens at accepted steps (needsCompletedIntegratorStep="false"): events are state
+    // and time events only.
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2CompletedIntegratorStep",
+            ME,
+            state::COMPLETED_INTEGRATOR_STEP,
+            |_| {
+                if enter_event_mode.is_null() || terminate.is_null() {
+                    return Err(Fail::refuse(
+                        "enterEventMode or terminateSimulation is NULL",
+                    ));
+                }
+                *enter_event_mode = 0;
+                *terminate = 0;
+                Ok(())
+            },
+        )
+    }
+}
+
+pub unsafe fn fmi2SetTime<M: FmuModel>(c: fmi2Component, t: fmi2Real) -> Status {
+    unsafe { call_for::<M>(c, "fmi2SetTime", ME, state::SET_TIME, |i| i.set_time(t)) }
+}
+
+pub unsafe fn fmi2SetContinuousStates<M: FmuModel>(
+    c: fmi2Component,
+    x: *const fmi2Real,
+    n: usize,
+) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2SetContinuousStates",
+            ME,
+            state::SET_CONTINUOUS_STATES,
+            |i| i.set_continuous_states(slice(x, n, "x[]")?),
+        )
+    }
+}
+
+pub unsafe fn fmi2GetDerivatives<M: FmuModel>(
+    c: fmi2Component,
+    dx: *mut fmi2Real,
+    n: usize,
+) -> Status {
+    unsafe {
+        call_for::<M>(c, "fmi2GetDerivatives", ME, state::GET_DERIVATIVES, |i| {
+            i.get_derivatives(slice_mut(dx, n, "derivatives[]")?)
+        })
+    }
+}
+
+pub unsafe fn fmi2GetEventIndicators<M: FmuModel>(
+    c: fmi2Component,
+    z: *mut fmi2Real,
+    n: usize,
+) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2GetEventIndicators",
+            ME,
+            state::GET_EVENT_INDICATORS,
+            |i| i.get_event_indicators(slice_mut(z, n, "eventIndicators[]")?),
+        )
+    }
+}
+
+pub unsafe fn fmi2GetContinuousStates<M: FmuModel>(
+    c: fmi2Component,
+    x: *mut fmi2Real,
+    n: usize,
+) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2GetContinuousStates",
+            ME,
+            state::GET_CONTINUOUS_STATES,
+            |i| i.get_continuous_states(slice_mut(x, n, "x[]")?),
+        )
+    }
+}
+
+pub unsafe fn fmi2GetNominalsOfContinuousStates<M: FmuModel>(
+    c: fmi2Component,
+    x: *mut fmi2Real,
+    n: usize,
+) -> Status {
+    unsafe {
+        call_for::<M>(
+            c,
+            "fmi2GetNominalsOfContinuousStates",
+            ME,
+            state::GET_NOMINALS,
+            |i| i.get_nominals(slice_mut(x, n, "x_nominal[]")?),
+        )
     }
 }

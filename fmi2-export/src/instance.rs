@@ -1,6 +1,6 @@
 //! One FMU instance: the safe core behind the C ABI.
 
-use crate::model::{FmuModel, Log};
+use crate::model::{Ctx, EventUpdate, FmuModel, Interface, Log};
 use crate::state::State;
 use crate::types::{CallbackFunctions, Status, fmi2ComponentEnvironment};
 use crate::vars::{Causality, Values, VarInfo, VarType};
@@ -56,6 +56,7 @@ pub type Res<T = ()> = Result<T, Fail>;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(bound = "M: FmuModel")]
 pub struct Core<M: FmuModel> {
+    pub interface: Interface,
     pub state: State,
     pub time: f64,
     pub start_time: f64,
@@ -69,8 +70,9 @@ pub struct Core<M: FmuModel> {
 }
 
 impl<M: FmuModel> Core<M> {
-    pub fn fresh() -> Self {
+    pub fn fresh(interface: Interface) -> Self {
         Self {
+            interface,
             state: State::Instantiated,
             time: 0.0,
             start_time: 0.0,
@@ -132,14 +134,19 @@ pub fn settable(var: &VarInfo, st: State) -> bool {
 impl<M: FmuModel> Instance<M> {
     pub const MAGIC: u64 = magic_of(M::GUID);
 
-    pub fn new(name: &str, callbacks: CallbackFunctions, logging_on: bool) -> Self {
+    pub fn new(
+        name: &str,
+        interface: Interface,
+        callbacks: CallbackFunctions,
+        logging_on: bool,
+    ) -> Self {
         Self {
             magic: Self::MAGIC,
             name: cstring(name),
             callbacks,
             logging_on,
             enabled: vec![true; M::LOG_CATEGORIES.len()],
-            core: Core::fresh(),
+            core: Core::fresh(interface),
             saved: BTreeMap::new(),
             next_handle: 1,
             pending: Log::default(),
@@ -288,19 +295,25 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
+    fn ctx(&self) -> Ctx {
+        Ctx {
+            time: self.core.time,
+            initializing: self.core.state == State::InitializationMode,
+            interface: self.core.interface,
+        }
+    }
+
     #[inline]
     fn calculate_if_dirty(&mut self) -> Res {
         if !self.core.dirty {
             return Ok(());
         }
-        let initializing = self.core.state == State::InitializationMode;
-        if !initializing {
+        let ctx = self.ctx();
+        if !ctx.initializing {
             self.refresh_parameters()?;
         }
         let c = &mut self.core;
-        let r = c
-            .model
-            .calculate(&mut c.values, c.time, initializing, &mut self.pending);
+        let r = c.model.calculate(&mut c.values, ctx, &mut self.pending);
         self.flush();
         r.map_err(Fail::failed)?;
         self.core.dirty = false;
@@ -314,8 +327,17 @@ impl<M: FmuModel> Instance<M> {
             .initialize(&mut c.values, c.start_time, &mut self.pending);
         self.flush();
         r.map_err(Fail::failed)?;
+        if self.core.interface == Interface::ModelExchange {
+            self.core
+                .model
+                .model_exchange_supported(&self.core.values)
+                .map_err(Fail::failed)?;
+        }
         self.core.params_dirty = true;
-        self.core.state = State::StepComplete;
+        self.core.state = match self.core.interface {
+            Interface::CoSimulation => State::StepComplete,
+            Interface::ModelExchange => State::EventMode,
+        };
         self.core.dirty = true;
         self.calculate_if_dirty()
     }
@@ -328,7 +350,7 @@ impl<M: FmuModel> Instance<M> {
     /// Back to the start values and the Instantiated state. Saved FMU states survive (the
     /// standard ties them to the instance, not to a run).
     pub fn reset(&mut self) -> Res {
-        self.core = Core::fresh();
+        self.core = Core::fresh(self.core.interface);
         Ok(())
     }
 
@@ -380,7 +402,10 @@ impl<M: FmuModel> Instance<M> {
     fn prepare_get(&mut self) -> Res {
         if matches!(
             self.core.state,
-            State::InitializationMode | State::StepComplete
+            State::InitializationMode
+                | State::StepComplete
+                | State::EventMode
+                | State::ContinuousTimeMode
         ) {
             self.calculate_if_dirty()?;
         }
@@ -516,6 +541,169 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
+    // ---- Model Exchange ---------------------------------------------------------------------
+
+    pub fn set_time(&mut self, t: f64) -> Res {
+        if !t.is_finite() {
+            return Err(Fail::refuse(format!("time = {t} is not finite")));
+        }
+        self.core.time = t;
+        self.core.dirty = true;
+        Ok(())
+    }
+
+    fn check_count(what: &str, n: usize, want: usize) -> Res {
+        if n == want {
+            Ok(())
+        } else {
+            Err(Fail::refuse(format!(
+                "{what}: n = {n}, but this FMU has {want}"
+            )))
+        }
+    }
+
+    pub fn set_continuous_states(&mut self, x: &[f64]) -> Res {
+        Self::check_count("states", x.len(), M::STATES.len())?;
+        if let Some((i, v)) = x.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            let name = M::STATES
+                .get(i)
+                .and_then(|vr| M::VARIABLES.get(*vr as usize))
+                .map_or("?", |v| v.name);
+            return Err(Fail::refuse(format!(
+                "x[{i}] ({name}) = {v} rejected: not a finite number"
+            )));
+        }
+        for (vr, v) in M::STATES.iter().zip(x) {
+            self.core.values.set_r(*vr, *v);
+        }
+        self.core.dirty = true;
+        Ok(())
+    }
+
+    pub fn get_continuous_states(&mut self, x: &mut [f64]) -> Res {
+        Self::check_count("states", x.len(), M::STATES.len())?;
+        self.prepare_get()?;
+        for (vr, o) in M::STATES.iter().zip(x.iter_mut()) {
+            *o = self.core.values.r(*vr);
+        }
+        Ok(())
+    }
+
+    pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
+        Self::check_count("derivatives", dx.len(), M::DERIVATIVES.len())?;
+        self.prepare_get()?;
+        for (vr, o) in M::DERIVATIVES.iter().zip(dx.iter_mut()) {
+            *o = self.core.values.r(*vr);
+        }
+        if let Some(i) = dx.iter().position(|v| !v.is_finite()) {
+            return Err(Fail::failed(format!(
+                "derivative {i} is not finite at t = {}",
+                self.core.time
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
+        Self::check_count("event indicators", z.len(), M::EVENT_INDICATORS)?;
+        self.prepare_get()?;
+        self.core.model.event_indicators(z);
+        Ok(())
+    }
+
+    pub fn get_nominals(&self, out: &mut [f64]) -> Res {
+        Self::check_count("states", out.len(), M::STATES.len())?;
+        for (vr, o) in M::STATES.iter().zip(out.iter_mut()) {
+            *o = M::VARIABLES.get(*vr as usize).map_or(1.0, |v| v.nominal);
+        }
+        Ok(())
+    }
+
+    pub fn enter_event_mode(&mut self) -> Res {
+        self.core.state = State::EventMode;
+        Ok(())
+    }
+
+    pub fn enter_continuous_time_mode(&mut self) -> Res {
+        self.core.state = State::ContinuousTimeMode;
+        Ok(())
+    }
+
+    pub fn new_discrete_states(&mut self) -> Res<EventUpdate> {
+        self.calculate_if_dirty()?;
+        let c = &mut self.core;
+        let r = c
+            .model
+            .event_update(&mut c.values, c.time, &mut self.pending);
+        self.flush();
+        let up = r.map_err(Fail::failed)?;
+        self.core.dirty = true;
+        self.calculate_if_dirty()?;
+        Ok(up)
+    }
+
+    /// `fmi2GetDirectionalDerivative`: `dv_unknown = J[unknown, known] dv_known`. The knowns
+    /// are the inputs, and in Model Exchange also the continuous states.
+    pub fn directional_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        dk: &[f64],
+        out: &mut [f64],
+    ) -> Res {
+        if let Some(x) = dk.iter().find(|x| !x.is_finite()) {
+            return Err(Fail::refuse(format!(
+                "dvKnown contains {x}: not a finite number"
+            )));
+        }
+        self.prepare_get()?;
+        let ctx = self.ctx();
+        let j = self
+            .core
+            .model
+            .jacobian(&self.core.values, ctx)
+            .map_err(Fail::refuse)?;
+        let name = |vr: u32| M::VARIABLES.get(vr as usize).map_or("?", |v| v.name);
+        let me = ctx.interface == Interface::ModelExchange;
+        let mut cols = Vec::with_capacity(knowns.len());
+        for k in knowns {
+            let is_state = M::STATES.contains(k);
+            match j.knowns.iter().position(|x| x == k) {
+                Some(c) if me || !is_state => cols.push(c),
+                _ => {
+                    return Err(Fail::refuse(format!(
+                        "vKnown_ref {k} ({}) is not a known: the knowns are the inputs{}",
+                        name(*k),
+                        if me { " and the continuous states" } else { "" }
+                    )));
+                }
+            }
+        }
+        let n = j.knowns.len();
+        for (u, o) in unknowns.iter().zip(out.iter_mut()) {
+            let Some(r) = j.unknowns.iter().position(|x| x == u) else {
+                return Err(Fail::refuse(format!(
+                    "vUnknown_ref {u} ({}) is not an unknown: the unknowns are the outputs{}",
+                    name(*u),
+                    if me { " and the state derivatives" } else { "" }
+                )));
+            };
+            let mut acc = 0.0;
+            for (c, d) in cols.iter().zip(dk) {
+                acc += j.data.get(r * n + c).copied().unwrap_or(0.0) * d;
+            }
+            if !acc.is_finite() {
+                return Err(Fail::refuse(format!(
+                    "the partial derivatives of {} are not finite at the current values (t = {})",
+                    name(*u),
+                    ctx.time
+                )));
+            }
+            *o = acc;
+        }
+        Ok(())
+    }
+
     // ---- FMU state -------------------------------------------------------------------------
 
     fn handle_of(ptr: usize) -> Option<usize> {
@@ -586,6 +774,12 @@ impl<M: FmuModel> Instance<M> {
             return Err(Fail::refuse(
                 "serialized FMU state is inconsistent with this FMU's variables",
             ));
+        }
+        if core.interface != self.core.interface {
+            return Err(Fail::refuse(format!(
+                "serialized FMU state is from a {:?} instance; this one is {:?}",
+                core.interface, self.core.interface
+            )));
         }
         self.store(existing, core)
     }

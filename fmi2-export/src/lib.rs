@@ -1,9 +1,9 @@
-//! A generic FMI 2.0 Co-Simulation export layer.
+//! A generic FMI 2.0 export layer: Co-Simulation and Model Exchange from one model.
 //!
 //! An FMU crate implements [`FmuModel`] (start values come from the generated variable table,
 //! physics from the model) and calls [`export_fmu!`] once. This crate owns everything an
-//! importer touches: the C types, all 34 common + Co-Simulation functions (and the 10 Model
-//! Exchange ones as error stubs), the state machine of FMI 2.0 section 4.2.4, argument checks,
+//! importer touches: the C types, all 44 functions (common, Co-Simulation, Model Exchange),
+//! the state machines of FMI 2.0 sections 3.2.3 and 4.2.4, argument checks,
 //! logging through the host's callback, FMU state get/set/serialize, and panic containment.
 //! All `unsafe` code of the workspace is in this crate.
 
@@ -17,7 +17,7 @@ pub mod state;
 pub mod types;
 pub mod vars;
 
-pub use model::{FmuModel, Log};
+pub use model::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log};
 pub use vars::{Causality, Values, VarInfo, VarType, Variability, settable_mask};
 
 /// Export the FMI 2.0 C ABI for `$model` from the calling `cdylib`.
@@ -297,74 +297,74 @@ macro_rules! export_fmu {
                 unsafe { ffi::fmi2GetStringStatus::<M>(c, k, v) }
             }
 
-            // Model Exchange: error stubs.
+            // Model Exchange.
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2EnterEventMode") }
+                unsafe { ffi::fmi2EnterEventMode::<M>(c) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2NewDiscreteStates(
                 c: fmi2Component,
-                _e: *mut EventInfo,
+                e: *mut EventInfo,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2NewDiscreteStates") }
+                unsafe { ffi::fmi2NewDiscreteStates::<M>(c, e) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2EnterContinuousTimeMode") }
+                unsafe { ffi::fmi2EnterContinuousTimeMode::<M>(c) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
                 c: fmi2Component,
-                _n: fmi2Boolean,
-                _e: *mut fmi2Boolean,
-                _t: *mut fmi2Boolean,
+                n: fmi2Boolean,
+                e: *mut fmi2Boolean,
+                t: *mut fmi2Boolean,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2CompletedIntegratorStep") }
+                unsafe { ffi::fmi2CompletedIntegratorStep::<M>(c, n, e, t) }
             }
             #[unsafe(no_mangle)]
-            pub unsafe extern "C" fn fmi2SetTime(c: fmi2Component, _t: fmi2Real) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2SetTime") }
+            pub unsafe extern "C" fn fmi2SetTime(c: fmi2Component, t: fmi2Real) -> Status {
+                unsafe { ffi::fmi2SetTime::<M>(c, t) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2SetContinuousStates(
                 c: fmi2Component,
-                _x: *const fmi2Real,
-                _n: usize,
+                x: *const fmi2Real,
+                n: usize,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2SetContinuousStates") }
+                unsafe { ffi::fmi2SetContinuousStates::<M>(c, x, n) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetDerivatives(
                 c: fmi2Component,
-                _x: *mut fmi2Real,
-                _n: usize,
+                x: *mut fmi2Real,
+                n: usize,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetDerivatives") }
+                unsafe { ffi::fmi2GetDerivatives::<M>(c, x, n) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetEventIndicators(
                 c: fmi2Component,
-                _x: *mut fmi2Real,
-                _n: usize,
+                x: *mut fmi2Real,
+                n: usize,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetEventIndicators") }
+                unsafe { ffi::fmi2GetEventIndicators::<M>(c, x, n) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetContinuousStates(
                 c: fmi2Component,
-                _x: *mut fmi2Real,
-                _n: usize,
+                x: *mut fmi2Real,
+                n: usize,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetContinuousStates") }
+                unsafe { ffi::fmi2GetContinuousStates::<M>(c, x, n) }
             }
             #[unsafe(no_mangle)]
             pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
                 c: fmi2Component,
-                _x: *mut fmi2Real,
-                _n: usize,
+                x: *mut fmi2Real,
+                n: usize,
             ) -> Status {
-                unsafe { ffi::model_exchange_stub::<M>(c, "fmi2GetNominalsOfContinuousStates") }
+                unsafe { ffi::fmi2GetNominalsOfContinuousStates::<M>(c, x, n) }
             }
         }
     };

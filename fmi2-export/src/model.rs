@@ -26,7 +26,42 @@ impl Log {
     }
 }
 
-/// A model exported as an FMI 2.0 Co-Simulation FMU.
+/// Which interface an instance was created for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub enum Interface {
+    CoSimulation,
+    ModelExchange,
+}
+
+/// What the model computes for: `calculate` is called with this context.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ctx {
+    pub time: f64,
+    /// In initialization mode, before `initialize` ran: parameters may still change.
+    pub initializing: bool,
+    pub interface: Interface,
+}
+
+/// The outcome of an event update (Model Exchange `fmi2NewDiscreteStates`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EventUpdate {
+    /// The continuous states were changed by the event (the host must re-read them).
+    pub states_changed: bool,
+    /// The next time event after this one, if any.
+    pub next_event_time: Option<f64>,
+}
+
+/// Exact partial derivatives at the current point, dense: `data[i * knowns.len() + j]` is
+/// d `unknowns[i]` / d `knowns[j]` (value references).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Jacobian {
+    pub unknowns: &'static [u32],
+    pub knowns: &'static [u32],
+    pub data: Vec<f64>,
+}
+
+/// A model exported as an FMI 2.0 FMU (Co-Simulation, and Model Exchange when it has
+/// continuous states or declares them).
 ///
 /// `Self` holds whatever internal state is not in the variables; it is cloned and serialized
 /// with them for `fmi2GetFMUstate`/`fmi2SerializeFMUstate`, so it must not hold pointers.
@@ -57,15 +92,44 @@ pub trait FmuModel: Clone + Serialize + DeserializeOwned + 'static {
         log: &mut Log,
     ) -> Result<(), String>;
 
-    /// Recompute calculated variables (outputs, locals) from the current values at `time`.
-    /// `initializing` is true in initialization mode, before `initialize` ran.
-    fn calculate(
+    /// Recompute calculated variables (outputs, locals, and in Model Exchange the derivatives)
+    /// from the current values. In Model Exchange the continuous states are in `values` (the
+    /// host sets them) and this must have no effect beyond the calculated variables and caches
+    /// derived from them: hosts evaluate at points they later reject.
+    fn calculate(&mut self, values: &mut Values, ctx: Ctx, log: &mut Log) -> Result<(), String>;
+
+    // ---- Model Exchange ---------------------------------------------------------------------
+
+    /// Value references of the continuous states, in the order of the state vector.
+    const STATES: &'static [u32] = &[];
+    /// Value references of their derivatives (same order).
+    const DERIVATIVES: &'static [u32] = &[];
+    /// `numberOfEventIndicators`.
+    const EVENT_INDICATORS: usize = 0;
+
+    /// Whether the current configuration can run under Model Exchange; checked when
+    /// initialization ends. `Err` says why not (and the instance enters the Error state).
+    fn model_exchange_supported(&self, _values: &Values) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// The event indicators at the values of the last `calculate`.
+    fn event_indicators(&self, _z: &mut [f64]) {}
+
+    /// Event Mode: update the discrete states (modes) from the current values at `time` and say
+    /// when the next time event is. `calculate` has run for the current values.
+    fn event_update(
         &mut self,
-        values: &mut Values,
-        time: f64,
-        initializing: bool,
-        log: &mut Log,
-    ) -> Result<(), String>;
+        _values: &mut Values,
+        _time: f64,
+        _log: &mut Log,
+    ) -> Result<EventUpdate, String> {
+        Ok(EventUpdate::default())
+    }
+
+    /// Exact partials of the outputs (and in Model Exchange the derivatives) with respect to the
+    /// inputs (and the states), at the values of the last `calculate`.
+    fn jacobian(&self, values: &Values, ctx: Ctx) -> Result<Jacobian, String>;
 
     /// `fmi2DoStep`: advance from `t` to `t + h` with the inputs held. `calculate` has run for
     /// the current inputs just before.

@@ -26,7 +26,8 @@ pub enum Status {
     Pending = 5,
 }
 
-/// `fmi2Type`: the value of `fmi2CoSimulation`.
+/// `fmi2Type` values.
+pub const FMI2_MODEL_EXCHANGE: c_int = 0;
 pub const FMI2_COSIMULATION: c_int = 1;
 
 /// `fmi2StatusKind` values.
@@ -52,7 +53,7 @@ pub struct CallbackFunctions {
     pub component_environment: fmi2ComponentEnvironment,
 }
 
-/// `fmi2EventInfo` (only for the signatures of the Model Exchange stubs).
+/// `fmi2EventInfo`.
 #[repr(C)]
 pub struct EventInfo {
     pub new_discrete_states_needed: fmi2Boolean,

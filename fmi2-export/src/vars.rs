@@ -44,18 +44,28 @@ pub struct VarInfo {
     pub max: f64,
     /// States (bits of `State`) in which fmi2Set* may write it: [`settable_mask`].
     pub settable_in: u32,
+    /// The declared nominal (1 when absent): Model Exchange hosts scale tolerances by it.
+    pub nominal: f64,
 }
 
-/// Where fmi2SetXXX may write a variable (FMI 2.0 section 4.2.4): inputs and tunable parameters
-/// in Instantiated, InitializationMode and StepComplete; fixed parameters only before the end
-/// of initialization; everything else never. A const fn, so the table carries the answer.
+/// Where fmi2SetXXX may write a variable (FMI 2.0 sections 3.2.3 and 4.2.4): inputs in
+/// Instantiated, InitializationMode, StepComplete, EventMode and (continuous inputs)
+/// ContinuousTimeMode; tunable parameters there too except in ContinuousTimeMode, where a
+/// change would be an unannounced event; fixed parameters only before the end of
+/// initialization; everything else never. A const fn, so the table carries the answer.
 pub const fn settable_mask(causality: Causality, variability: Variability) -> u32 {
-    use crate::state::State::{InitializationMode, Instantiated, StepComplete};
+    use crate::state::State::{
+        ContinuousTimeMode, EventMode, InitializationMode, Instantiated, StepComplete,
+    };
     let before_init = Instantiated.bit() | InitializationMode.bit();
+    let at_events = StepComplete.bit() | EventMode.bit();
     match (causality, variability) {
         (_, Variability::Constant) => 0,
+        (Causality::Input, Variability::Continuous) => {
+            before_init | at_events | ContinuousTimeMode.bit()
+        }
         (Causality::Input, _) | (Causality::Parameter, Variability::Tunable) => {
-            before_init | StepComplete.bit()
+            before_init | at_events
         }
         (Causality::Parameter, Variability::Fixed) => before_init,
         _ => 0,

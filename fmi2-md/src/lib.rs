@@ -33,6 +33,9 @@ pub struct Variable {
     pub unit: Option<String>,
     pub min: Option<f64>,
     pub max: Option<f64>,
+    pub nominal: Option<f64>,
+    /// `derivative="i"`: this variable is the time derivative of variable `i` (1-based).
+    pub derivative: Option<usize>,
 }
 
 #[derive(Debug, Clone)]
@@ -58,8 +61,14 @@ pub struct ModelDescription {
     pub variables: Vec<Variable>,
     pub types: Vec<SimpleType>,
     pub log_categories: Vec<(String, String)>,
-    pub capabilities: Vec<(String, String)>,
+    /// `(interface element, attribute, value)` of `<ModelExchange>` and `<CoSimulation>`.
+    pub capabilities: Vec<(String, String, String)>,
     pub default_experiment: Vec<(String, String)>,
+    pub number_of_event_indicators: usize,
+    /// Value references of the continuous states and of their derivatives, in the order of
+    /// `<ModelStructure><Derivatives>` (which is the order of the state vector).
+    pub states: Vec<u32>,
+    pub derivatives: Vec<u32>,
 }
 
 /// GUID of a model description source: the first 128 bits of its SHA-256, in registry form.
@@ -110,6 +119,7 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
     let root = doc.root_element();
     let child = |name: &str| root.children().find(|c| c.has_tag_name(name));
     let cs = child("CoSimulation").ok_or("no <CoSimulation> element")?;
+    let me = child("ModelExchange");
     let mut types = Vec::new();
     for st in child("TypeDefinitions")
         .iter()
@@ -181,6 +191,8 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
             start: attr(el, "start"),
             min,
             max,
+            nominal: num(el, "nominal")?,
+            derivative: num(el, "derivative")?.map(|d| d as usize),
             name,
         });
     }
@@ -191,6 +203,46 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
                 v.name, v.vr
             ));
         }
+    }
+    let mut states = Vec::new();
+    let mut derivatives = Vec::new();
+    let structure = child("ModelStructure").ok_or("no <ModelStructure>")?;
+    for u in structure
+        .children()
+        .filter(|c| c.has_tag_name("Derivatives"))
+        .flat_map(|d| d.children())
+        .filter(|c| c.has_tag_name("Unknown"))
+    {
+        let index: usize = u
+            .attribute("index")
+            .and_then(|v| v.parse().ok())
+            .ok_or("Derivatives/Unknown without an index")?;
+        let d = variables
+            .get(index.wrapping_sub(1))
+            .ok_or_else(|| format!("Derivatives/Unknown index {index} is not a variable"))?;
+        let of = d
+            .derivative
+            .and_then(|i| variables.get(i.wrapping_sub(1)))
+            .ok_or_else(|| {
+                format!(
+                    "{}: listed as a derivative without a valid derivative=",
+                    d.name
+                )
+            })?;
+        states.push(of.vr);
+        derivatives.push(d.vr);
+    }
+    if let Some(v) = variables
+        .iter()
+        .find(|v| v.derivative.is_some() && !derivatives.contains(&v.vr))
+    {
+        return Err(format!(
+            "{} has derivative= but is not in <ModelStructure><Derivatives>",
+            v.name
+        ));
+    }
+    if me.is_some() == states.is_empty() {
+        return Err("a <ModelExchange> element and continuous states go together".into());
     }
     let pairs = |n: Option<roxmltree::Node>| {
         n.map(|n| {
@@ -217,8 +269,26 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
                 )
             })
             .collect(),
-        capabilities: pairs(Some(cs)),
+        capabilities: [me, Some(cs)]
+            .into_iter()
+            .flatten()
+            .flat_map(|n| {
+                let el = n.tag_name().name().to_owned();
+                n.attributes()
+                    .map(move |a| (el.clone(), a.name().to_owned(), a.value().to_owned()))
+            })
+            .collect(),
         default_experiment: pairs(child("DefaultExperiment")),
+        number_of_event_indicators: root
+            .attribute("numberOfEventIndicators")
+            .map(|v| {
+                v.parse::<usize>()
+                    .map_err(|e| format!("numberOfEventIndicators: {e}"))
+            })
+            .transpose()?
+            .unwrap_or(0),
+        states,
+        derivatives,
         types,
     })
 }
@@ -320,15 +390,28 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         let start = start_f64(v)?;
         let _ = writeln!(
             s,
-            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi2_export::settable_mask(fmi2_export::Causality::{caus}, fmi2_export::Variability::{var}) }},",
+            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi2_export::settable_mask(fmi2_export::Causality::{caus}, fmi2_export::Variability::{var}), nominal: {} }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
             rust_f64(v.min.unwrap_or(f64::NEG_INFINITY)),
             rust_f64(v.max.unwrap_or(f64::INFINITY)),
+            rust_f64(v.nominal.unwrap_or(1.0)),
         );
     }
     let _ = writeln!(s, "];");
+    let list = |v: &[u32]| v.iter().map(u32::to_string).collect::<Vec<_>>().join(", ");
+    let _ = writeln!(s, "pub const STATES: &[u32] = &[{}];", list(&md.states));
+    let _ = writeln!(
+        s,
+        "pub const DERIVATIVES: &[u32] = &[{}];",
+        list(&md.derivatives)
+    );
+    let _ = writeln!(
+        s,
+        "pub const EVENT_INDICATORS: usize = {};",
+        md.number_of_event_indicators
+    );
     let _ = writeln!(
         s,
         "/// Value references by variable name.\n#[allow(dead_code)]\npub mod vr {{"
@@ -358,10 +441,15 @@ pub fn documentation_html(md: &ModelDescription, equations_html: &str) -> String
     let mut h = String::new();
     let _ = write!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>GUID <code>{guid}</code>. FMI 2.0 Co-Simulation, binaries for linux64.</p>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>GUID <code>{guid}</code>. FMI 2.0 {interfaces}, binaries for linux64.</p>\n",
         id = esc(&md.model_identifier),
         desc = esc(&md.description),
-        guid = esc(&md.guid)
+        guid = esc(&md.guid),
+        interfaces = if md.states.is_empty() {
+            "Co-Simulation"
+        } else {
+            "Co-Simulation and Model Exchange"
+        }
     );
     h.push_str("<h2>Equations</h2>\n");
     h.push_str(equations_html);
@@ -406,8 +494,14 @@ pub fn documentation_html(md: &ModelDescription, equations_html: &str) -> String
         );
     }
     h.push_str("</table>\n<h2>Capabilities</h2>\n<ul>\n");
-    for (k, v) in &md.capabilities {
-        let _ = writeln!(h, "<li><code>{}</code> = {}</li>", esc(k), esc(v));
+    for (el, k, v) in &md.capabilities {
+        let _ = writeln!(
+            h,
+            "<li>{}: <code>{}</code> = {}</li>",
+            esc(el),
+            esc(k),
+            esc(v)
+        );
     }
     h.push_str("</ul>\n<h2>Default experiment</h2>\n<ul>\n");
     for (k, v) in &md.default_experiment {
@@ -456,6 +550,7 @@ mod tests {
                     .filter(|v| v.kind == Kind::Real)
                     .all(|v| v.unit.is_some()
                         || v.name.starts_with("W_hat")
+                        || v.name.starts_with("der_W_hat")
                         || v.name.starts_with("Gamma")),
                 "{id}: every physical Real has a unit"
             );

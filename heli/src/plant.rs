@@ -119,17 +119,17 @@ pub fn g0(p: &PlantParams, theta: f64) -> Mat2 {
 /// evaluates eq. (1) four times per RK4 step, and divisions are the slowest operations in it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
-    kpp: f64,
-    kpy: f64,
-    kyp: f64,
-    kyy: f64,
-    mgl: f64,
-    ml2: f64,
+    pub(crate) kpp: f64,
+    pub(crate) kpy: f64,
+    pub(crate) kyp: f64,
+    pub(crate) kyy: f64,
+    pub(crate) mgl: f64,
+    pub(crate) ml2: f64,
     two_ml2: f64,
-    dp: f64,
-    dy: f64,
-    jy: f64,
-    inv_pitch_inertia: f64,
+    pub(crate) dp: f64,
+    pub(crate) dy: f64,
+    pub(crate) jy: f64,
+    pub(crate) inv_pitch_inertia: f64,
 }
 
 impl Coefficients {

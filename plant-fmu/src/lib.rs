@@ -1,10 +1,12 @@
-//! `Heli2DofPlant`: eq. (1) integrated inside fmi2DoStep with the inputs held over the step.
+//! `Heli2DofPlant`: eq. (1). In Co-Simulation it is integrated inside fmi2DoStep with the
+//! inputs held over the step; in Model Exchange the host integrates the four states from the
+//! derivatives computed here.
 #![deny(unsafe_code)]
 
-use fmi2_export::{FmuModel, Log, Values};
+use fmi2_export::{Ctx, FmuModel, Jacobian, Log, Values};
 use heli::Vec2;
 use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
-use heli::plant::{PlantParams, saturate};
+use heli::plant::{Coefficients, PlantParams, saturate};
 use serde::{Deserialize, Serialize};
 
 pub mod md {
@@ -71,6 +73,34 @@ fn applied_voltages(v: &Values, v_max: f64) -> Vec2 {
     saturate(&Vec2::new(v.r(vr::VP), v.r(vr::VY)), v_max).0
 }
 
+/// An entry of a small matrix (0 outside it: the index pairs below are constants in range).
+fn at<const R: usize, const C: usize>(
+    m: &heli::nalgebra::SMatrix<f64, R, C>,
+    i: usize,
+    k: usize,
+) -> f64 {
+    m.get((i, k)).copied().unwrap_or(0.0)
+}
+
+const UNKNOWNS: &[u32] = &[
+    vr::THETA,
+    vr::PSI,
+    vr::DTHETA,
+    vr::DPSI,
+    vr::DDTHETA,
+    vr::DDPSI,
+];
+const KNOWNS: &[u32] = &[
+    vr::VP,
+    vr::VY,
+    vr::D_THETA,
+    vr::D_PSI,
+    vr::THETA,
+    vr::PSI,
+    vr::DTHETA,
+    vr::DPSI,
+];
+
 impl FmuModel for Plant {
     const MODEL_IDENTIFIER: &'static str = md::MODEL_IDENTIFIER;
     const GUID: &'static str = md::GUID;
@@ -120,25 +150,69 @@ impl FmuModel for Plant {
         Ok(())
     }
 
-    fn calculate(
-        &mut self,
-        v: &mut Values,
-        _t: f64,
-        initializing: bool,
-        _log: &mut Log,
-    ) -> Result<(), String> {
-        if initializing {
+    const STATES: &'static [u32] = md::STATES;
+    const DERIVATIVES: &'static [u32] = md::DERIVATIVES;
+    const EVENT_INDICATORS: usize = md::EVENT_INDICATORS;
+
+    fn calculate(&mut self, v: &mut Values, ctx: Ctx, _log: &mut Log) -> Result<(), String> {
+        // In initialization mode parameters may still change: read them, not the cache.
+        let (params, v_max, dist) = if ctx.initializing {
             write_state(v, &initial_state(v));
-        }
-        let v_max = if initializing {
-            v.r(vr::V_MAX)
+            (params(v), v.r(vr::V_MAX), disturbance(v))
         } else {
-            self.v_max
+            (self.params, self.v_max, self.dist)
         };
         let u = applied_voltages(v, v_max);
+        let s = state(v);
+        let d = Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)) + dist.at(ctx.time);
+        let a = Coefficients::of(&params).acceleration(&s.x, &s.dx, &u, &d);
+        if !a.iter().all(|x| x.is_finite()) {
+            return Err(format!(
+                "eq. (1) gives a non-finite acceleration at t = {} (state {s:?}, voltages {u:?}, disturbance {d:?})",
+                ctx.time
+            ));
+        }
         v.set_r(vr::VP_APPLIED, u.x);
         v.set_r(vr::VY_APPLIED, u.y);
+        v.set_r(vr::DDTHETA, a.x);
+        v.set_r(vr::DDPSI, a.y);
         Ok(())
+    }
+
+    fn jacobian(&self, v: &Values, _ctx: Ctx) -> Result<Jacobian, String> {
+        let s = state(v);
+        let raw = Vec2::new(v.r(vr::VP), v.r(vr::VY));
+        let u = applied_voltages(v, self.v_max);
+        let j = Coefficients::of(&self.params).acceleration_jacobian(&s.x, &s.dx, &u);
+        let n = KNOWNS.len();
+        let mut data = vec![0.0; UNKNOWNS.len() * n];
+        let mut put = |row: usize, col: usize, x: f64| {
+            if let Some(d) = data.get_mut(row * n + col) {
+                *d = x;
+            }
+        };
+        // Outputs are the states themselves; der(theta) = dtheta, der(psi) = dpsi.
+        for i in 0..4 {
+            put(i, 4 + i, 1.0);
+        }
+        for i in 0..2 {
+            let row = 4 + i;
+            // Voltages: flat where the plant clamps them.
+            for (k, r) in raw.iter().enumerate() {
+                if r.abs() <= self.v_max {
+                    put(row, k, at(&j.u, i, k));
+                }
+            }
+            put(row, 2 + i, 1.0);
+            put(row, 4, at(&j.state, i, 0));
+            put(row, 6, at(&j.state, i, 1));
+            put(row, 7, at(&j.state, i, 2));
+        }
+        Ok(Jacobian {
+            unknowns: UNKNOWNS,
+            knowns: KNOWNS,
+            data,
+        })
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _log: &mut Log) -> Result<(), String> {

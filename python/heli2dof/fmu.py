@@ -13,6 +13,7 @@ from typing import Any, Sequence
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
+    FMU2Model,
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -36,17 +37,24 @@ def _route_log(env: Any, name: bytes, status: int, category: bytes, message: byt
 
 @dataclass
 class Slave:
+    """One instance, for Co-Simulation (`model_exchange=False`) or Model Exchange."""
+
     path: Path
     instance_name: str
     log: list[str] = field(default_factory=list)
+    model_exchange: bool = False
 
     def __post_init__(self) -> None:
         self.md = read_model_description(str(self.path), validate=False)
-        self.model_identifier: str = self.md.coSimulation.modelIdentifier
+        part = self.md.modelExchange if self.model_exchange else self.md.coSimulation
+        if part is None:
+            raise FmuError(f"{self.path.name} has no {'Model Exchange' if self.model_exchange else 'Co-Simulation'} interface")
+        self.model_identifier: str = part.modelIdentifier
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.time = 0.0
         self._unzipped = extract(str(self.path))
-        self._fmu = FMU2Slave(
+        cls = FMU2Model if self.model_exchange else FMU2Slave
+        self._fmu = cls(
             guid=self.md.guid,
             unzipDirectory=self._unzipped,
             modelIdentifier=self.model_identifier,
@@ -149,7 +157,8 @@ class Slave:
         self.call("fmi2DoStep", self._fmu.doStep, currentCommunicationPoint=t, communicationStepSize=h)
 
     @property
-    def raw(self) -> FMU2Slave:
+    def raw(self) -> Any:
+        """The fmpy object (FMU2Slave or FMU2Model) for calls this class does not wrap."""
         return self._fmu
 
     def close(self) -> None:

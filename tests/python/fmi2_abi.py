@@ -1,6 +1,7 @@
 """The FMU binaries through their raw C ABI (ctypes), the way any host sees them: every
 function with its exact signature, a logger that records what the FMU says per instance, and
-helpers that bring an instance into each state of the FMI 2.0 Co-Simulation state machine."""
+helpers that bring an instance into each state of the FMI 2.0 Co-Simulation and Model Exchange
+state machines."""
 
 from __future__ import annotations
 
@@ -117,13 +118,14 @@ class Instance:
     log: list[tuple[int, str, str]] = field(default_factory=list)
     formats: set[bytes] = field(default_factory=set)
     state: str = ""  # the state the test brought it to (see bring_to)
+    fmu_type: int = 1  # fmi2CoSimulation; 0 is fmi2ModelExchange
 
     def __post_init__(self) -> None:
         self._logger = LOGGER(self._on_log)
         self._alloc = ALLOC(lambda n, s: None)
         self._free = FREE(lambda p: None)
         self.cb = Callbacks(self._logger, self._alloc, self._free, STEP_FINISHED(0), None)
-        self.c = self.lib.fmi2Instantiate(self.name.encode(), 1, self.guid.encode(), b"file:///tmp", C.byref(self.cb), 0, int(self.logging_on))
+        self.c = self.lib.fmi2Instantiate(self.name.encode(), self.fmu_type, self.guid.encode(), b"file:///tmp", C.byref(self.cb), 0, int(self.logging_on))
         if not self.c:
             raise RuntimeError(f"fmi2Instantiate returned NULL: {self.log}")
 
@@ -184,16 +186,22 @@ class Fmu:
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.so = extract(fmu, workdir)
         self.lib = Library(self.so)
+        self.n_states = len(self.md.derivatives)
+        self.n_indicators = self.md.numberOfEventIndicators
 
     def instance(self, **kw: Any) -> Instance:
         return Instance(self.lib, self.guid, **kw)
 
 
 STATES = ["Instantiated", "InitializationMode", "StepComplete", "Terminated", "Error", "AfterReset"]
+ME_STATES = ["Instantiated", "InitializationMode", "EventMode", "ContinuousTimeMode", "Terminated", "Error", "AfterReset"]
 
 
-def bring_to(fmu: Fmu, state: str, error_maker: Callable[[Instance], None]) -> Instance:
-    """A fresh instance in `state`. `error_maker` drives a StepComplete instance into Error."""
+def bring_to(fmu: Fmu, state: str, error_maker: Callable[[Instance], None], me: bool = False) -> Instance:
+    """A fresh instance in `state`. `error_maker` drives a StepComplete (Co-Simulation) or
+    ContinuousTimeMode (Model Exchange) instance into Error."""
+    if me:
+        return _bring_me_to(fmu, state, error_maker)
     i = fmu.instance()
     i.state = state
     if state in ("Instantiated", "AfterReset"):
@@ -222,3 +230,41 @@ def _to_step_complete(i: Instance) -> None:
     assert i.lib.fmi2SetupExperiment(i.c, 0, 0.0, 0.0, 1, 10.0) == OK
     assert i.lib.fmi2EnterInitializationMode(i.c) == OK
     assert i.lib.fmi2ExitInitializationMode(i.c) == OK
+
+
+def _bring_me_to(fmu: Fmu, state: str, error_maker: Callable[[Instance], None]) -> Instance:
+    i = fmu.instance(fmu_type=0)
+    i.state = state
+    lib = i.lib
+    if state in ("Instantiated", "AfterReset"):
+        if state == "AfterReset":
+            _to_continuous_time(i)
+            assert lib.fmi2Reset(i.c) == OK
+        return i
+    assert lib.fmi2SetupExperiment(i.c, 0, 0.0, 0.0, 1, 10.0) == OK
+    assert lib.fmi2EnterInitializationMode(i.c) == OK
+    if state == "InitializationMode":
+        return i
+    assert lib.fmi2ExitInitializationMode(i.c) == OK
+    if state == "EventMode":
+        return i
+    assert lib.fmi2NewDiscreteStates(i.c, C.create_string_buffer(64)) == OK
+    assert lib.fmi2EnterContinuousTimeMode(i.c) == OK
+    if state == "ContinuousTimeMode":
+        return i
+    if state == "Terminated":
+        assert lib.fmi2Terminate(i.c) == OK
+        return i
+    if state == "Error":
+        error_maker(i)
+        return i
+    raise ValueError(state)
+
+
+def _to_continuous_time(i: Instance) -> None:
+    lib = i.lib
+    assert lib.fmi2SetupExperiment(i.c, 0, 0.0, 0.0, 1, 10.0) == OK
+    assert lib.fmi2EnterInitializationMode(i.c) == OK
+    assert lib.fmi2ExitInitializationMode(i.c) == OK
+    assert lib.fmi2NewDiscreteStates(i.c, C.create_string_buffer(64)) == OK
+    assert lib.fmi2EnterContinuousTimeMode(i.c) == OK

@@ -174,8 +174,8 @@ def test_instantiate_refusals(fmu: Fmu) -> None:
     guid = fmu.guid.encode()
     assert not lib.fmi2Instantiate(b"x", 1, b"{wrong}", None, C.byref(cb), 0, 0)
     assert "GUID" in logs[-1]
-    assert not lib.fmi2Instantiate(b"x", 0, guid, None, C.byref(cb), 0, 0)
-    assert "Co-Simulation" in logs[-1]
+    assert not lib.fmi2Instantiate(b"x", 2, guid, None, C.byref(cb), 0, 0)
+    assert "fmuType 2" in logs[-1] and "fmi2ModelExchange (0) and fmi2CoSimulation (1)" in logs[-1]
     assert not lib.fmi2Instantiate(b"", 1, guid, None, C.byref(cb), 0, 0)
     assert not lib.fmi2Instantiate(None, 1, guid, None, C.byref(cb), 0, 0)
     assert "instanceName" in logs[-1]

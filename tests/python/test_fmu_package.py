@@ -83,12 +83,20 @@ def test_metadata_is_complete(fmu: Path) -> None:
     assert re.fullmatch(r"\{[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}\}", md.guid)
     assert md.generationTool and md.generationDateAndTime
     assert md.defaultExperiment.stopTime == "10" and md.defaultExperiment.stepSize == "0.001"
-    cs = md.coSimulation
+    cs, me = md.coSimulation, md.modelExchange
     assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.canHandleVariableCommunicationStepSize
-    assert not cs.canInterpolateInputs and not cs.providesDirectionalDerivative
+    assert not cs.canInterpolateInputs and cs.providesDirectionalDerivative
+    # One binary, one model description, both interfaces.
+    assert me is not None and me.modelIdentifier == cs.modelIdentifier
+    assert me.canGetAndSetFMUstate and me.canSerializeFMUstate and me.providesDirectionalDerivative
+    assert not me.needsCompletedIntegratorStep
+    assert md.derivatives and all(d.variable.derivative is not None for d in md.derivatives)
+    for d in md.derivatives:
+        state = d.variable.derivative
+        assert state.variability == "continuous" and float(state.nominal or 1.0) > 0, state.name
     for v in md.modelVariables:
         assert v.description, v.name
-        if v.type == "Real" and not v.name.startswith(("W_hat", "Gamma")):
+        if v.type == "Real" and not v.name.startswith(("W_hat", "der_W_hat", "Gamma")):
             unit = v.unit or (v.declaredType.unit if v.declaredType else None)
             assert unit, f"{v.name} has no unit"
     assert {c.name for c in md.logCategories} >= {"logEvents", "logStatusWarning", "logStatusError", "logFmiCalls"}
