@@ -69,6 +69,9 @@ def parser(prog: str = "heli2dof scenarios") -> OneLineParser:
     p.add_argument("--csv", choices=CSV_MODES, default="decimated",
                    help="per-run CSVs: decimated (default: every 10 ms, 10 significant digits), "
                         "full (every communication point, 17 digits: bit-exact), none")
+    p.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs (default): FMI 2 Co-Simulation at the communication step; me: FMI 2 Model Exchange, "
+                        "both FMUs integrated as one ODE by solve_ivp (SRASMC only)")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
     return p
 
@@ -129,6 +132,11 @@ def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
     data = apply_overrides(data, sets, cat)
     scen = choose("--scenarios: scenario", args.scenarios.split(","), list(data.get("scenario", {}))) if args.scenarios is not None else None
     laws = choose("--laws: law", args.laws.split(","), ["srasmc", "smc"]) if args.laws is not None else None
+    if args.interface == "me":
+        if laws is not None and "smc" in laws:
+            raise UsageError("--laws smc with --interface me: SMC's sign(s) is refused in Model Exchange "
+                             "(a variable-step solver would grind on its switching); allowed: --laws srasmc")
+        laws = ["srasmc"]
     variants = (choose("--variants: variant", args.variants.split(","), list(data.get("variant", {})))
                 if args.variants is not None else None)
     if args.variants is not None and args.no_variants:
@@ -153,6 +161,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
 
     from .cosim import simulate
     from .fmu import FmuError
+    from .memaster import simulate_me
     from .output import Staging
     from .writer import write_outputs
 
@@ -162,9 +171,10 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
         with Staging(args.out) as st:
             for i, spec in enumerate(specs):
                 progress.bar(i, len(specs), spec.name)
-                results.append(simulate(spec, args.fmu_dir))
+                run = simulate_me if args.interface == "me" else simulate
+                results.append(run(spec, args.fmu_dir))
             progress.bar(len(specs), len(specs), "done")
-            write_outputs(st, results, data, args.fmu_dir, args.csv, progress.stage)
+            write_outputs(st, results, data, args.fmu_dir, args.csv, progress.stage, args.interface)
             progress.stage(f"moving {len(st.files)} files into {args.out}/")
     except FmuError as e:
         print(f"\n{prog}: {e}\nNo results were written.", file=sys.stderr)

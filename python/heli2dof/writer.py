@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import claims as claims_mod
-from . import crosscheck, figures, report, ssp
+from . import crosscheck, figures, interfaces, report, ssp
 from .cosim import CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, RunResult
 from .metrics import run_metrics, worst
 from .output import Staging, write_csv
@@ -105,24 +105,28 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
 
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], fmu_dir: Path, csv_mode: str,
-                  stage: Callable[[str], None]) -> None:
+                  stage: Callable[[str], None], interface: str = "cs") -> None:
     stage(f"metrics of {len(results)} runs")
     metrics = [run_metrics(r) for r in results]
     stage(f"CSVs ({csv_mode})")
     write_csvs(st, results, csv_mode)
     figs = write_figures(st, results, data, stage)
-    stage("claims, report, metrics.json")
     main_metrics = {(m["scenario"], m["law"]): m for m in metrics if not m["variant"]}
     specs = [r.spec for r in results]
     main_specs = {(s.scenario, s.law): s for s in specs if not s.variant}
     claims = claims_mod.evaluate(main_metrics, main_specs)
     variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items()}
     extra = beyond_summary(metrics) if any(m["variant"] for m in metrics) else []
-    st.path("report.md").write_text(report.render(specs, metrics, claims, figs, variant_titles, extra))
+    main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
+    diffs = interfaces.compare_model_exchange([r.spec for r in main_srasmc], fmu_dir,
+                                              {r.spec.name: r for r in main_srasmc}, interface == "me", stage)
+    stage("claims, report, metrics.json")
+    st.path("report.md").write_text(report.render(specs, metrics, claims, figs, variant_titles, extra,
+                                                  interfaces.table(diffs) if diffs else [], interface))
     st.path("claims.txt").write_text("\n".join(report.claims_table(claims)) + "\n")
     with open(st.path("metrics.json"), "w") as f:
-        json.dump({"runs": metrics, "claims": [asdict(c) for c in claims],
-                   "specs": [asdict(s) for s in specs]}, f, indent=1)
+        json.dump({"interface": interface, "runs": metrics, "claims": [asdict(c) for c in claims],
+                   "specs": [asdict(s) for s in specs], "interfaces": [asdict(d) for d in diffs]}, f, indent=1)
     stage("SSP package")
     ssp.build(fmu_dir, st.path("HeliClosedLoop.ssp"), ssp.scenario_sets(data))
     stage("cross-check set (defaults, 1 s)")

@@ -131,3 +131,38 @@ def test_failing_fmu_call_gives_a_clear_error_and_no_partial_results(tmp_path: P
 def test_unknown_scenario_is_a_usage_error(tmp_path: Path, fmu_dir: Path) -> None:
     r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S9")
     assert r.returncode == 2 and "scenario 'S9' is not defined" in r.stderr
+
+
+def test_report_compares_model_exchange_with_the_cosimulation(results: Path) -> None:
+    data = json.loads((results / "metrics.json").read_text())
+    rows = {d["scenario"]: d for d in data["interfaces"]}
+    assert sorted(rows) == list(SCEN)
+    for s, d in rows.items():
+        # The continuous-time loop is close to the 1-ms co-simulation, but not identical: the
+        # co-simulation holds the voltage over each step.
+        assert 1e-8 < d["max_abs"]["theta"] < 1e-3, (s, d["max_abs"])
+        assert d["fine_max_abs"]["theta"] < d["max_abs"]["theta"], s
+        assert d["interface"].startswith("FMI 2 ME")
+    # The reason is measured, not assumed: in S1 (no adaptation outside the dead zone) the
+    # difference is first order in the step.
+    assert "first order in the step" in rows["S1"]["note"]
+    report = (results / "report.md").read_text()
+    assert "## Interfaces" in report and report.count("| FMI 2 ME") == 4
+
+
+def test_model_exchange_interface_runs_the_scenarios(tmp_path: Path, fmu_dir: Path, results: Path) -> None:
+    r = run_scenarios(tmp_path, fmu_dir, "--interface", "me", "--no-variants", "--scenarios", "S1,S3", "--csv", "full")
+    assert r.returncode == 0, r.stderr
+    me = json.loads((tmp_path / "metrics.json").read_text())
+    assert me["interface"] == "me" and {m["run"] for m in me["runs"]} == {"S1_srasmc", "S3_srasmc"}
+    assert "through their Model Exchange interface" in (tmp_path / "report.md").read_text()
+    cs = {m["run"]: m for m in json.loads((results / "metrics.json").read_text())["runs"]}
+    for m in me["runs"]:
+        # Same claims-level answer through both interfaces (the paper's 0.4 % bound), with
+        # errors within 0.01 percentage points of each other (the 1-ms hold is the difference).
+        a, b = worst(m, "max_error_after_move_pct"), worst(cs[m["run"]], "max_error_after_move_pct")
+        assert a < 0.4 and b < 0.4 and abs(a - b) < 0.01, (m["run"], a, b)
+    a = np.loadtxt(tmp_path / "S3_srasmc.csv", delimiter=",", skiprows=1)
+    assert a.shape[0] == 10_001
+    r = run_scenarios(tmp_path / "x", fmu_dir, "--interface", "me", "--laws", "smc")
+    assert r.returncode == 2 and "--laws smc with --interface me" in r.stderr and not (tmp_path / "x").exists()

@@ -1,0 +1,98 @@
+"""The same scenarios through the other interfaces, against the 1-ms co-simulation: how large
+the differences are, and why.
+
+The reason is checked, not asserted: the co-simulation holds the controller's output over each
+step, so if that hold is what separates it from the continuous-time loop, halving and quartering
+the step must shrink the difference in proportion. That is measured here with a finer-step
+co-simulation of the same run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .config import RunSpec
+from .cosim import RunResult, simulate
+from .memaster import Solver, simulate_me
+
+SIGNALS = ("theta", "psi", "Vp", "Vy")
+FINE_STEP_FACTOR = 4
+
+
+@dataclass(frozen=True)
+class Difference:
+    scenario: str
+    interface: str
+    max_abs: dict[str, float]
+    at: dict[str, float]
+    # The same comparison for a co-simulation at a quarter of the step (None if not run).
+    fine_max_abs: dict[str, float] | None
+    note: str
+
+
+def max_differences(a: RunResult, b: RunResult) -> tuple[dict[str, float], dict[str, float]]:
+    """Largest |a - b| per signal on the common grid, and where it occurs."""
+    ta, tb = a.columns["time"], b.columns["time"]
+    out, at = {}, {}
+    for s in SIGNALS:
+        vb = np.interp(ta, tb, b.columns[s]) if len(ta) != len(tb) or np.any(ta != tb) else b.columns[s]
+        d = np.abs(a.columns[s] - vb)
+        k = int(np.argmax(d))
+        out[s], at[s] = float(d[k]), float(ta[k])
+    return out, at
+
+
+def compare_model_exchange(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], done_is_me: bool,
+                           stage: Callable[[str], None], solver: Solver = Solver()) -> list[Difference]:
+    """FMI 2 Model Exchange against 1-ms co-simulation for `specs` (SRASMC): `done` holds the
+    runs already made through one of them; the other is run here."""
+    rows: list[Difference] = []
+    for i, spec in enumerate(specs):
+        if done_is_me:
+            stage(f"co-simulation {i + 1}/{len(specs)} for the interface table: {spec.name}")
+            me, cs = done[spec.name], simulate(spec, fmu_dir)
+        else:
+            stage(f"Model Exchange {i + 1}/{len(specs)} for the interface table: {spec.name} ({solver.method}, rtol {solver.rtol:g})")
+            me, cs = simulate_me(spec, fmu_dir, solver), done[spec.name]
+        d, at = max_differences(cs, me)
+        stage(f"co-simulation at {spec.step / FINE_STEP_FACTOR:g} s for the comparison: {spec.name}")
+        ratio, fd = _refinement(spec, fmu_dir, me, d)
+        note = (f"the co-simulation holds the voltage over each {spec.step:g}-s step; at a {FINE_STEP_FACTOR}x "
+                f"finer step the pitch difference is {ratio:.2g}x smaller")
+        if ratio > 0.75 * FINE_STEP_FACTOR:
+            note += ": first order in the step, the hold accounts for it"
+        else:
+            stage(f"the same without the dead zone (sigma = 0): {spec.name}")
+            off = replace(spec, controller={**spec.controller, "sigma": 0.0})
+            me_off = simulate_me(off, fmu_dir, solver)
+            d_off, _ = max_differences(simulate(off, fmu_dir), me_off)
+            ratio_off, _ = _refinement(off, fmu_dir, me_off, d_off)
+            note += (f", slower than first order; with the dead zone off (sigma = 0) it is {ratio_off:.2g}x, so the rest "
+                     "comes from the co-simulation switching the dead zone once per step: where ||s|| stays near "
+                     "sigma it chatters between adapting and not, and that converges slowly as the step shrinks")
+        stats = me.log[-1].removeprefix("[memaster] ")
+        rows.append(Difference(spec.scenario, f"FMI 2 ME, {stats}", d, at, fd, note))
+    return rows
+
+
+def _refinement(spec: RunSpec, fmu_dir: Path, me: RunResult, d: dict[str, float]) -> tuple[float, dict[str, float]]:
+    """How much smaller the pitch difference to `me` gets at a finer co-simulation step."""
+    fine = simulate(replace(spec, step=spec.step / FINE_STEP_FACTOR), fmu_dir)
+    fd, _ = max_differences(me, fine)
+    return (d["theta"] / fd["theta"] if fd["theta"] > 0 else float("inf")), fd
+
+
+def table(rows: list[Difference]) -> list[str]:
+    out = [
+        "| scenario | interface | max abs diff θ [rad] | ψ [rad] | Vp [V] | Vy [V] | θ at a 4x finer CS step [rad] | why |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = " | ".join(f"{r.max_abs[s]:.2e} (t = {r.at[s]:.3g} s)" for s in SIGNALS)
+        fine = f"{r.fine_max_abs['theta']:.2e}" if r.fine_max_abs else "-"
+        out.append(f"| {r.scenario} | {r.interface} | {cells} | {fine} | {r.note} |")
+    return out
