@@ -50,6 +50,7 @@
     <Unit name="1/s"><BaseUnit s="-1"/></Unit>
     <Unit name="rad/(s2.V)"><BaseUnit kg="-1" m="-2" s="1" A="1" rad="1"/></Unit>
     <Unit name="rad/(s3.V)"><BaseUnit kg="-1" m="-2" A="1" rad="1"/></Unit>
+    <Unit name="rad2/(s4.V2)"><BaseUnit kg="-2" m="-4" s="2" A="2" rad="2"/></Unit>
   </UnitDefinitions>
 
   <TypeDefinitions>
@@ -185,6 +186,10 @@
     <!-- 85 --><ScalarVariable name="der_g_hat_2_1" valueReference="84" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[2,1] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="64"/></ScalarVariable>
     <!-- 86 --><ScalarVariable name="der_g_hat_2_2" valueReference="85" causality="local" variability="continuous" initial="calculated" description="Rate of g_hat[2,2] (eq. 11; zero outside the Adapting mode)"><Real quantity="ControlGainRate" unit="rad/(s3.V)" derivative="65"/></ScalarVariable>
     <!-- 87 --><ScalarVariable name="dead_zone_ramp" valueReference="86" causality="parameter" variability="tunable" initial="exact" description="Model Exchange only: the adaptation rates grow linearly from 0 at ||s|| = sigma to their full value at ||s|| = sigma + dead_zone_ramp, so that a variable-step solver sees a continuous right-hand side where the hard dead zone slides on its boundary; 0 = the hard dead zone of eq. (11) with a state event at ||s|| = sigma. Co-Simulation always uses the hard dead zone."><Real declaredType="SlidingVariable" start="0.001" min="0"/></ScalarVariable>
+    <!-- 88 --><ScalarVariable name="z_dead_zone" valueReference="87" causality="local" variability="continuous" initial="calculated" description="Event indicator 1: ||s|| - sigma with the hard dead zone (dead_zone_ramp = 0), else 1 (Model Exchange; 1 in Co-Simulation)"><Real declaredType="SlidingVariable"/></ScalarVariable>
+    <!-- 89 --><ScalarVariable name="z_saturation_Vp" valueReference="88" causality="local" variability="continuous" initial="calculated" description="Event indicator 2: V_max - |Vp before clamping| when freeze_when_saturated, else 1 (Model Exchange; 1 in Co-Simulation)"><Real declaredType="Voltage"/></ScalarVariable>
+    <!-- 90 --><ScalarVariable name="z_saturation_Vy" valueReference="89" causality="local" variability="continuous" initial="calculated" description="Event indicator 3: V_max - |Vy before clamping| when freeze_when_saturated, else 1 (Model Exchange; 1 in Co-Simulation)"><Real declaredType="Voltage"/></ScalarVariable>
+    <!-- 91 --><ScalarVariable name="z_singularity" valueReference="90" causality="local" variability="continuous" initial="calculated" description="Event indicator 4: sign0 det(g_hat) - det_min, or while adaptation is refused the rate of sign0 det(g_hat) (Model Exchange; 1 in Co-Simulation)"><Real quantity="ControlGainDeterminant" unit="rad2/(s4.V2)"/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
@@ -200,18 +205,18 @@
     </Outputs>
     <Derivatives>
       <Unknown index="73" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
-      <Unknown index="75" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
-      <Unknown index="77" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
-      <Unknown index="79" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
-      <Unknown index="81" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
       <Unknown index="74" dependencies="1 2 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="75" dependencies="1 3 5 7" dependenciesKind="dependent dependent dependent dependent"/>
       <Unknown index="76" dependencies="2 3 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="77" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
       <Unknown index="78" dependencies="1 2 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent"/>
+      <Unknown index="79" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
       <Unknown index="80" dependencies="2 4 6 8" dependenciesKind="dependent dependent dependent dependent"/>
+      <Unknown index="81" dependencies="1 3 4 5 7" dependenciesKind="dependent dependent dependent dependent dependent"/>
       <Unknown index="82" dependencies="1 2 3 4 6 8" dependenciesKind="dependent dependent dependent dependent dependent dependent"/>
       <Unknown index="83" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
-      <Unknown index="85" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
       <Unknown index="84" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="85" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
       <Unknown index="86" dependencies="1 2 3 4 5 6 7 8 9 10 52 53 54 55 56 57 58 59 60 61 62 63 64 65" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent dependent"/>
     </Derivatives>
     <InitialUnknowns>

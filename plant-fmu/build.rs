@@ -1,5 +1,5 @@
 //! Generates the variable table from modelDescription/Heli2DofPlant.xml, the single source of truth.
 
 fn main() {
-    fmi2_md::build_script("Heli2DofPlant");
+    fmi_md::build_script("Heli2DofPlant");
 }

@@ -7,7 +7,7 @@
 //! (`heli::continuous`), and the reference's corners are time events.
 #![deny(unsafe_code)]
 
-use fmi2_export::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log, Values};
+use fmi_export::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log, Values};
 use heli::continuous::{self, ContinuousAdaptation, Mode};
 use heli::control::{
     Adaptation, ControlOutput, ControllerConfig, Estimates, GLaw, Gains, Law, Measurement,
@@ -309,8 +309,12 @@ impl Controller {
 impl FmuModel for Controller {
     const MODEL_IDENTIFIER: &'static str = md::MODEL_IDENTIFIER;
     const GUID: &'static str = md::GUID;
-    const VARIABLES: &'static [fmi2_export::VarInfo] = md::VARIABLES;
+    const VARIABLES: &'static [fmi_export::VarInfo] = md::VARIABLES;
     const LOG_CATEGORIES: &'static [&'static str] = md::LOG_CATEGORIES;
+    const INSTANTIATION_TOKEN: &'static str = md::INSTANTIATION_TOKEN;
+    const VARIABLES3: &'static [fmi_export::Var3] = md::VARIABLES3;
+    const TIME_VR3: u32 = md::TIME_VR3;
+    const DEPENDENCIES3: &'static [fmi_export::Dependency3] = md::DEPENDENCIES3;
 
     fn new() -> Self {
         let est = Estimates::nominal(&PlantParams::NOMINAL);
@@ -446,6 +450,19 @@ impl FmuModel for Controller {
             .iter()
             .zip(dw.iter())
             .chain(DER_G_HAT.iter().zip(dg.iter()))
+        {
+            v.set_r(*r, *x);
+        }
+        // Co-Simulation has no event indicators: the variables show 1 there.
+        let shown = z.unwrap_or([1.0; continuous::EVENT_INDICATORS]);
+        for (r, x) in [
+            vr::Z_DEAD_ZONE,
+            vr::Z_SATURATION_VP,
+            vr::Z_SATURATION_VY,
+            vr::Z_SINGULARITY,
+        ]
+        .iter()
+        .zip(shown.iter())
         {
             v.set_r(*r, *x);
         }
@@ -596,7 +613,7 @@ impl FmuModel for Controller {
     }
 }
 
-fmi2_export::export_fmu!(Controller);
+fmi_export::export_fmu!(Controller);
 
 #[cfg(test)]
 mod tests {
@@ -619,11 +636,22 @@ mod tests {
     }
 
     #[test]
-    fn state_vector_is_the_estimates_in_storage_order() {
-        let states: Vec<u32> = W_HAT.iter().chain(G_HAT.iter()).copied().collect();
+    fn state_vector_is_the_estimates_row_major() {
+        // Row-major like FMI 3.0 arrays, so that both standards share one state vector.
+        let mut states: Vec<u32> = W_HAT.iter().chain(G_HAT.iter()).copied().collect();
+        states.sort();
         assert_eq!(md::STATES, states.as_slice());
-        let ders: Vec<u32> = DER_W_HAT.iter().chain(DER_G_HAT.iter()).copied().collect();
+        let mut ders: Vec<u32> = DER_W_HAT.iter().chain(DER_G_HAT.iter()).copied().collect();
+        ders.sort();
         assert_eq!(md::DERIVATIVES, ders.as_slice());
+        for (s, d) in md::STATES.iter().zip(md::DERIVATIVES) {
+            let k = W_HAT
+                .iter()
+                .chain(G_HAT.iter())
+                .position(|x| x == s)
+                .unwrap();
+            assert_eq!(DER_W_HAT.iter().chain(DER_G_HAT.iter()).nth(k), Some(d));
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
 use fmi::traits::FmiInstance;
-use fmi2_md::{Kind, ModelDescription};
+use fmi_md::{Kind, ModelDescription};
 use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -25,7 +25,7 @@ fn read_description(path: &Path) -> Result<ModelDescription, String> {
         .map_err(|e| format!("{}: {e}", path.display()))?
         .read_to_string(&mut xml)
         .map_err(|e| e.to_string())?;
-    fmi2_md::parse_rendered(&xml)
+    fmi_md::parse_rendered(&xml)
 }
 
 impl Fmu {
@@ -61,7 +61,7 @@ impl Fmu {
             .iter()
             .find(|v| v.name == name)
             .ok_or_else(|| format!("{} has no variable {name:?}", self.id))?;
-        fmi2_md::start_f64(v)?.ok_or_else(|| format!("{}.{name} has no start value", self.id))
+        fmi_md::start_f64(v)?.ok_or_else(|| format!("{}.{name} has no start value", self.id))
     }
 
     pub fn instantiate(&self, name: &str) -> Result<Slave<'_>, String> {

@@ -3,7 +3,7 @@
 //! derivatives computed here.
 #![deny(unsafe_code)]
 
-use fmi2_export::{Ctx, FmuModel, Jacobian, Log, Values};
+use fmi_export::{Ctx, FmuModel, Jacobian, Log, Values};
 use heli::Vec2;
 use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
 use heli::plant::{Coefficients, PlantParams, saturate};
@@ -104,8 +104,12 @@ const KNOWNS: &[u32] = &[
 impl FmuModel for Plant {
     const MODEL_IDENTIFIER: &'static str = md::MODEL_IDENTIFIER;
     const GUID: &'static str = md::GUID;
-    const VARIABLES: &'static [fmi2_export::VarInfo] = md::VARIABLES;
+    const VARIABLES: &'static [fmi_export::VarInfo] = md::VARIABLES;
     const LOG_CATEGORIES: &'static [&'static str] = md::LOG_CATEGORIES;
+    const INSTANTIATION_TOKEN: &'static str = md::INSTANTIATION_TOKEN;
+    const VARIABLES3: &'static [fmi_export::Var3] = md::VARIABLES3;
+    const TIME_VR3: u32 = md::TIME_VR3;
+    const DEPENDENCIES3: &'static [fmi_export::Dependency3] = md::DEPENDENCIES3;
 
     fn new() -> Self {
         Self {
@@ -233,7 +237,7 @@ impl FmuModel for Plant {
     }
 }
 
-fmi2_export::export_fmu!(Plant);
+fmi_export::export_fmu!(Plant);
 
 #[cfg(test)]
 mod tests {

@@ -45,7 +45,7 @@ pub struct Api {
     pub real_status: unsafe extern "C" fn(Comp, c_int, *mut f64) -> Status,
 }
 
-pub use fmi2_export::types::{CallbackFunctions as Callbacks, Status};
+pub use fmi_export::fmi2::types::{CallbackFunctions as Callbacks, Status};
 
 /// Stable Rust cannot define a variadic function; the FMU always passes exactly one variadic
 /// pointer ("%s", text), which the x86-64 and AArch64 C ABIs deliver like a sixth fixed
@@ -148,7 +148,7 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
                 *const c_char,
                 *const c_char,
             ),
-            fmi2_export::types::Logger,
+            fmi_export::fmi2::types::Logger,
         >(logger6)
     };
     let cb = Callbacks {

@@ -378,8 +378,8 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
     let md_dir = root().join("modelDescription");
     let src =
         std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
-    let xml = fmi2_md::rendered(&src)?;
-    let md = fmi2_md::parse(&src)?;
+    let xml = fmi_md::rendered(&src)?;
+    let md = fmi_md::parse(&src)?;
     let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html")))
         .map_err(|e| e.to_string())?;
     let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
@@ -389,7 +389,7 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
         (format!("binaries/linux64/{id}.so"), binary),
         (
             "documentation/index.html".to_owned(),
-            fmi2_md::documentation_html(&md, &equations).into_bytes(),
+            fmi_md::documentation_html(&md, &equations).into_bytes(),
         ),
     ];
     let win = root().join(format!(
@@ -404,6 +404,38 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
     Ok(path)
 }
 
+/// The FMI 3.0 FMU: the model description generated from the same source, the same binary (it
+/// exports both ABIs) under the FMI 3.0 platform tuple, the documentation and the terminals.
+fn package_fmi3(id: &str, out_dir: &Path) -> Res<PathBuf> {
+    let md_dir = root().join("modelDescription");
+    let src =
+        std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
+    let md = fmi_md::parse(&src)?;
+    let f3 = fmi_md::fmi3::generate(&src, &md)?;
+    let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html")))
+        .map_err(|e| e.to_string())?;
+    let terminals = md_dir.join(format!("{id}.terminalsAndIcons.xml"));
+    let terminals =
+        std::fs::read(&terminals).map_err(|e| format!("{}: {e}", terminals.display()))?;
+    let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
+    let binary = std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))?;
+    let entries = vec![
+        ("modelDescription.xml".to_owned(), f3.xml.into_bytes()),
+        (format!("binaries/x86_64-linux/{id}.so"), binary),
+        (
+            "documentation/index.html".to_owned(),
+            fmi_md::documentation_html(&md, &equations).into_bytes(),
+        ),
+        (
+            "terminalsAndIcons/terminalsAndIcons.xml".to_owned(),
+            terminals,
+        ),
+    ];
+    let path = out_dir.join(format!("{id}.fmu"));
+    write_atomic(&path, &zip_bytes(entries)?)?;
+    Ok(path)
+}
+
 fn fmus() -> Res {
     let mut c = cargo();
     c.args(["build", "--release"]);
@@ -413,8 +445,12 @@ fn fmus() -> Res {
     run(&mut c)?;
     let out = root().join("target/fmu");
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+    let out3 = out.join("fmi3");
+    std::fs::create_dir_all(&out3).map_err(|e| e.to_string())?;
     for (_, id) in FMUS {
         let p = package(id, &out)?;
+        eprintln!("xtask: wrote {}", p.display());
+        let p = package_fmi3(id, &out3)?;
         eprintln!("xtask: wrote {}", p.display());
     }
     Ok(())

@@ -7,6 +7,8 @@
 use sha2::{Digest, Sha256};
 use std::fmt::Write as _;
 
+pub mod fmi3;
+
 /// The source files carry this placeholder where the derived GUID goes.
 pub const GUID_PLACEHOLDER: &str = "@GUID@";
 
@@ -302,8 +304,11 @@ pub fn build_script(model_identifier: &str) {
     println!("cargo::rerun-if-changed={path}");
     let generated = std::fs::read_to_string(&path)
         .map_err(|e| format!("{path}: {e}"))
-        .and_then(|src| parse(&src))
-        .and_then(|md| rust_table(&md));
+        .and_then(|src| {
+            let md = parse(&src)?;
+            let f3 = fmi3::generate(&src, &md)?;
+            Ok(rust_table(&md)? + &fmi3_table(&f3)?)
+        });
     let out = std::path::Path::new(&std::env::var("OUT_DIR").unwrap_or_default())
         .join("model_description.rs");
     match generated
@@ -338,13 +343,13 @@ pub fn start_f64(v: &Variable) -> Result<Option<f64>, String> {
         .transpose()
 }
 
-/// Rust source of the variable table that `fmi2-export` consumes (written by the FMU crates'
+/// Rust source of the variable table that `fmi-export` consumes (written by the FMU crates'
 /// build scripts into OUT_DIR).
 pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "// Generated from modelDescription/{}.xml by fmi2-md. Do not edit.",
+        "// Generated from modelDescription/{}.xml by fmi-md. Do not edit.",
         md.model_identifier
     );
     let _ = writeln!(
@@ -363,7 +368,7 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         "pub const LOG_CATEGORIES: &[&str] = &[{}];",
         cats.join(", ")
     );
-    let _ = writeln!(s, "pub const VARIABLES: &[fmi2_export::VarInfo] = &[");
+    let _ = writeln!(s, "pub const VARIABLES: &[fmi_export::VarInfo] = &[");
     for v in &md.variables {
         let ty = match v.kind {
             Kind::Real => "Real",
@@ -390,7 +395,7 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         let start = start_f64(v)?;
         let _ = writeln!(
             s,
-            "    fmi2_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi2_export::VarType::{ty}, causality: fmi2_export::Causality::{caus}, variability: fmi2_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi2_export::settable_mask(fmi2_export::Causality::{caus}, fmi2_export::Variability::{var}), nominal: {} }},",
+            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {} }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
@@ -425,6 +430,69 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         );
     }
     let _ = writeln!(s, "}}");
+    Ok(s)
+}
+
+fn dependency_kind(k: &str) -> Result<u8, String> {
+    // fmi3DependencyKind.
+    Ok(match k {
+        "independent" => 0,
+        "constant" => 1,
+        "fixed" => 2,
+        "tunable" => 3,
+        "discrete" => 4,
+        "dependent" => 5,
+        other => return Err(format!("unknown dependenciesKind {other}")),
+    })
+}
+
+/// Rust source of the FMI 3.0 tables: the instantiation token, the variables over the value
+/// table, the independent variable, and the dependencies (for fmi3GetVariableDependencies).
+pub fn fmi3_table(f: &fmi3::Fmi3) -> Result<String, String> {
+    let mut s = String::new();
+    let _ = writeln!(s, "pub const INSTANTIATION_TOKEN: &str = {:?};", f.token);
+    let _ = writeln!(s, "pub const TIME_VR3: u32 = {};", f.time_vr);
+    let _ = writeln!(s, "pub const VARIABLES3: &[fmi_export::Var3] = &[");
+    for v in &f.variables {
+        let ty = match v.kind {
+            Kind::Real => "Float64",
+            Kind::Integer => "Int32",
+            Kind::Enumeration => "Enumeration",
+            Kind::Boolean => "Boolean",
+        };
+        let _ = writeln!(
+            s,
+            "    fmi_export::Var3 {{ name: {:?}, vr: {}, len: {}, ty: fmi_export::VarType3::{ty} }},",
+            v.name, v.vr, v.len
+        );
+    }
+    let _ = writeln!(s, "];");
+    let _ = writeln!(
+        s,
+        "pub const DEPENDENCIES3: &[fmi_export::Dependency3] = &["
+    );
+    for (vr, deps) in f
+        .outputs
+        .iter()
+        .chain(f.derivatives.iter())
+        .chain(f.initial_unknowns.iter())
+    {
+        let knowns = match deps {
+            None => "None".to_owned(),
+            Some(d) => {
+                let items: Result<Vec<String>, String> = d
+                    .iter()
+                    .map(|(k, kind)| Ok(format!("({k}, {})", dependency_kind(kind)?)))
+                    .collect();
+                format!("Some(&[{}])", items?.join(", "))
+            }
+        };
+        let _ = writeln!(
+            s,
+            "    fmi_export::Dependency3 {{ unknown: {vr}, knowns: {knowns} }},"
+        );
+    }
+    let _ = writeln!(s, "];");
     Ok(s)
 }
 
@@ -569,5 +637,53 @@ mod tests {
     fn placeholder_required_once() {
         assert!(rendered("<a/>").is_err());
         assert!(rendered("@GUID@ @GUID@").is_err());
+    }
+}
+
+#[cfg(test)]
+mod fmi3_tests {
+    use super::*;
+
+    const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../modelDescription");
+
+    #[test]
+    fn fmi3_description_groups_matrices_and_keeps_references() {
+        let src = std::fs::read_to_string(format!("{DIR}/Heli2DofController.xml")).unwrap();
+        let md = parse(&src).unwrap();
+        let f = fmi3::generate(&src, &md).unwrap();
+        let w = f.variables.iter().find(|v| v.name == "W_hat").unwrap();
+        assert_eq!((w.vr, w.len, w.dims.clone()), (51, 10, vec![5, 2]));
+        let g = f.variables.iter().find(|v| v.name == "g_hat").unwrap();
+        assert_eq!((g.vr, g.len, g.dims.clone()), (61, 4, vec![2, 2]));
+        assert!(
+            f.variables
+                .iter()
+                .any(|v| v.name == "der_W_hat" && v.len == 10)
+        );
+        // Gamma1_1..5 are not a matrix: they stay scalars.
+        assert!(
+            f.variables
+                .iter()
+                .any(|v| v.name == "Gamma1_3" && v.len == 1)
+        );
+        assert_eq!(f.event_indicators.len(), 4);
+        assert!(
+            f.xml
+                .contains("<Dimension start=\"5\"/><Dimension start=\"2\"/>")
+        );
+        assert!(
+            f.xml
+                .contains(&format!("instantiationToken=\"{}\"", f.token))
+        );
+        // Every derivative names its state by FMI 3.0 value reference.
+        assert!(f.xml.contains("name=\"der_W_hat\" valueReference=\"72\""));
+        assert!(f.xml.contains("derivative=\"51\""));
+        roxmltree::Document::parse(&f.xml).unwrap();
+        fmi3_table(&f).unwrap();
+        let plant = std::fs::read_to_string(format!("{DIR}/Heli2DofPlant.xml")).unwrap();
+        let pm = parse(&plant).unwrap();
+        let pf = fmi3::generate(&plant, &pm).unwrap();
+        assert_eq!(pf.variables.len(), pm.variables.len());
+        assert_ne!(pf.token, f.token);
     }
 }

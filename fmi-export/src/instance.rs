@@ -1,9 +1,9 @@
 //! One FMU instance: the safe core behind the C ABI.
 
+use crate::host::{LogSink, Standard, Status};
 use crate::model::{Ctx, EventUpdate, FmuModel, Interface, Log};
 use crate::state::State;
-use crate::types::{CallbackFunctions, Status, fmi2ComponentEnvironment};
-use crate::vars::{Causality, Values, VarInfo, VarType};
+use crate::vars::{Causality, Values, Var3, VarInfo, VarType, VarType3};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ffi::CString;
@@ -89,8 +89,8 @@ pub struct Instance<M: FmuModel> {
     /// Checked on every call, cleared on free: a stale or foreign pointer is caught instead of
     /// being used (best effort; a truly random pointer cannot be made safe).
     pub(crate) magic: u64,
-    name: CString,
-    callbacks: CallbackFunctions,
+    sink: Box<dyn LogSink>,
+    pub standard: Standard,
     logging_on: bool,
     enabled: Vec<bool>,
     pub core: Core<M>,
@@ -113,7 +113,7 @@ pub const fn magic_of(guid: &str) -> u64 {
     h
 }
 
-fn cstring(s: &str) -> CString {
+pub fn cstring(s: &str) -> CString {
     CString::new(s.replace('\0', "\\0")).unwrap_or_default()
 }
 
@@ -135,15 +135,15 @@ impl<M: FmuModel> Instance<M> {
     pub const MAGIC: u64 = magic_of(M::GUID);
 
     pub fn new(
-        name: &str,
+        standard: Standard,
         interface: Interface,
-        callbacks: CallbackFunctions,
+        sink: Box<dyn LogSink>,
         logging_on: bool,
     ) -> Self {
         Self {
             magic: Self::MAGIC,
-            name: cstring(name),
-            callbacks,
+            sink,
+            standard,
             logging_on,
             enabled: vec![true; M::LOG_CATEGORIES.len()],
             core: Core::fresh(interface),
@@ -168,34 +168,21 @@ impl<M: FmuModel> Instance<M> {
 
     /// Send one message to the host. Errors and fatals are always reported; warnings unless
     /// their category was switched off; the rest only with logging on and the category
-    /// enabled. The text travels as the argument of "%s", never as the format string.
+    /// enabled.
     pub fn log(&self, status: Status, category: &str, msg: &str) {
         let report = match status {
             Status::Error | Status::Fatal => true,
             Status::Warning | Status::Discard => self.category_enabled(category),
             _ => self.logging_on && self.category_enabled(category),
         };
-        if !report {
-            return;
+        if report {
+            self.sink.emit(status, &cstring(category), &cstring(msg));
         }
-        let Some(logger) = self.callbacks.logger else {
-            return;
-        };
-        let cat = cstring(category);
-        let text = cstring(msg);
-        let env: fmi2ComponentEnvironment = self.callbacks.component_environment;
-        // SAFETY: the logger was supplied by the host at instantiation for this purpose; every
-        // pointer passed is a valid NUL-terminated string that outlives the call.
-        unsafe {
-            logger(
-                env,
-                self.name.as_ptr(),
-                status,
-                cat.as_ptr(),
-                c"%s".as_ptr(),
-                text.as_ptr(),
-            );
-        }
+    }
+
+    /// A state as the instance's standard names it.
+    pub fn state_name(&self, s: State) -> &'static str {
+        s.name(self.standard)
     }
 
     /// Forward what the model said during this call.
@@ -239,9 +226,9 @@ impl<M: FmuModel> Instance<M> {
     #[cold]
     fn wrong_state(&self, fname: &str, mask: u32) -> Fail {
         Fail::refuse(format!(
-            "{fname} is not allowed in state {:?} (allowed in: {})",
-            self.core.state,
-            State::names(mask)
+            "{fname} is not allowed in state {} (allowed in: {})",
+            self.state_name(self.core.state),
+            State::names(mask, self.standard)
         ))
     }
 
@@ -387,8 +374,11 @@ impl<M: FmuModel> Instance<M> {
     #[cold]
     fn not_settable(&self, v: &VarInfo) -> Fail {
         Fail::refuse(format!(
-            "{} ({:?}, {:?}) cannot be set in state {:?}",
-            v.name, v.causality, v.variability, self.core.state
+            "{} ({:?}, {:?}) cannot be set in state {}",
+            v.name,
+            v.causality,
+            v.variability,
+            self.state_name(self.core.state)
         ))
     }
 
@@ -702,6 +692,181 @@ impl<M: FmuModel> Instance<M> {
             *o = acc;
         }
         Ok(())
+    }
+
+    // ---- FMI 3.0 values ----------------------------------------------------------------------
+
+    /// The FMI 3.0 variable behind `vr` if it has type `want`.
+    fn var3(vr: u32, want: VarType3) -> Res<&'static Var3> {
+        match M::VARIABLES3.binary_search_by_key(&vr, |v| v.vr) {
+            Ok(i) => match M::VARIABLES3.get(i) {
+                Some(v) if v.ty == want => Ok(v),
+                Some(v) => Err(Fail::refuse(format!(
+                    "value reference {vr} ({}) is a {:?}, not a {want:?}",
+                    v.name, v.ty
+                ))),
+                None => Err(Fail::refuse(format!("unknown value reference {vr}"))),
+            },
+            Err(_) if vr == M::TIME_VR3 => Err(Fail::refuse(format!(
+                "value reference {vr} is the independent variable time: it is read with the state of the instance (fmi3GetFloat64 of it) and set only through fmi3SetTime or a step"
+            ))),
+            Err(_) => Err(Fail::refuse(format!("unknown value reference {vr}"))),
+        }
+    }
+
+    /// The value-table slots of `vrs` (arrays expanded row-major), checked against `n_values`.
+    pub fn slots3(vrs: &[u32], want: VarType3, n_values: usize) -> Res<Vec<u32>> {
+        let mut out = Vec::with_capacity(n_values);
+        for vr in vrs {
+            let v = Self::var3(*vr, want)?;
+            out.extend(v.vr..v.vr + v.len);
+        }
+        if out.len() != n_values {
+            return Err(Fail::refuse(format!(
+                "nValues = {n_values}, but the {} value references hold {} values",
+                vrs.len(),
+                out.len()
+            )));
+        }
+        Ok(out)
+    }
+
+    pub fn get_float64(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
+        // The independent variable may be read.
+        if vrs.contains(&M::TIME_VR3) {
+            let mut k = 0;
+            for vr in vrs {
+                if *vr == M::TIME_VR3 {
+                    if let Some(o) = out.get_mut(k) {
+                        *o = self.core.time;
+                    }
+                    k += 1;
+                } else {
+                    let v = Self::var3(*vr, VarType3::Float64)?;
+                    let n = v.len as usize;
+                    let slots: Vec<u32> = (v.vr..v.vr + v.len).collect();
+                    let part = out
+                        .get_mut(k..k + n)
+                        .ok_or_else(|| Fail::refuse("nValues is too small"))?;
+                    self.get_real(&slots, part)?;
+                    k += n;
+                }
+            }
+            if k != out.len() {
+                return Err(Fail::refuse(format!(
+                    "nValues = {}, but the value references hold {k} values",
+                    out.len()
+                )));
+            }
+            return Ok(());
+        }
+        let slots = Self::slots3(vrs, VarType3::Float64, out.len())?;
+        self.get_real(&slots, out)
+    }
+
+    pub fn set_float64(&mut self, vrs: &[u32], vals: &[f64]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Float64, vals.len())?;
+        self.set_real(&slots, vals)
+    }
+
+    pub fn get_int32(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Int32, out.len())?;
+        self.get_integer(&slots, out)
+    }
+
+    pub fn set_int32(&mut self, vrs: &[u32], vals: &[i32]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Int32, vals.len())?;
+        self.set_integer(&slots, vals)
+    }
+
+    pub fn get_enumeration(&mut self, vrs: &[u32], out: &mut [i64]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Enumeration, out.len())?;
+        let mut tmp = vec![0i32; out.len()];
+        self.get_integer(&slots, &mut tmp)?;
+        for (o, t) in out.iter_mut().zip(tmp) {
+            *o = i64::from(t);
+        }
+        Ok(())
+    }
+
+    pub fn set_enumeration(&mut self, vrs: &[u32], vals: &[i64]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Enumeration, vals.len())?;
+        let mut tmp = Vec::with_capacity(vals.len());
+        for (slot, x) in slots.iter().zip(vals) {
+            // Out of i32 is out of every declared item range: refused with the variable's range.
+            let v = M::VARIABLES
+                .get(*slot as usize)
+                .ok_or_else(|| Fail::refuse("unknown slot"))?;
+            tmp.push(i32::try_from(*x).map_err(|_| out_of_range(v, *x as f64))?);
+        }
+        self.set_integer(&slots, &tmp)
+    }
+
+    pub fn get_boolean3(&mut self, vrs: &[u32], out: &mut [bool]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Boolean, out.len())?;
+        let mut tmp = vec![0i32; out.len()];
+        self.get_boolean(&slots, &mut tmp)?;
+        for (o, t) in out.iter_mut().zip(tmp) {
+            *o = t != 0;
+        }
+        Ok(())
+    }
+
+    pub fn set_boolean3(&mut self, vrs: &[u32], vals: &[bool]) -> Res {
+        let slots = Self::slots3(vrs, VarType3::Boolean, vals.len())?;
+        let tmp: Vec<i32> = vals.iter().map(|b| i32::from(*b)).collect();
+        self.set_boolean(&slots, &tmp)
+    }
+
+    /// Slots of FMI 3.0 value references of any Float64 variable (unknowns and knowns of the
+    /// partial derivatives).
+    pub fn float_slots3(vrs: &[u32]) -> Res<Vec<u32>> {
+        let mut out = Vec::new();
+        for vr in vrs {
+            let v = Self::var3(*vr, VarType3::Float64)?;
+            out.extend(v.vr..v.vr + v.len);
+        }
+        Ok(out)
+    }
+
+    /// `fmi3GetAdjointDerivative`: `sensitivity[known] = sum over unknowns of J[u, k] seed[u]`.
+    pub fn adjoint_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        out: &mut [f64],
+    ) -> Res {
+        // Column k of the Jacobian block is the directional derivative along known k; the
+        // adjoint product is its dot product with the seed.
+        let mut col = vec![0.0; unknowns.len()];
+        for (k, o) in knowns.iter().zip(out.iter_mut()) {
+            self.directional_derivative(unknowns, std::slice::from_ref(k), &[1.0], &mut col)?;
+            *o = col.iter().zip(seed).map(|(j, s)| j * s).sum();
+        }
+        Ok(())
+    }
+
+    /// The declared dependencies of `unknown` in the current mode (the initial unknowns'
+    /// in Initialization Mode).
+    pub fn dependencies3(&self, unknown: u32) -> Res<&'static [(u32, u8)]> {
+        let init = self.core.state == State::InitializationMode;
+        let mut found = M::DEPENDENCIES3.iter().filter(|d| d.unknown == unknown);
+        let entry = if init {
+            found.next_back()
+        } else {
+            found.next()
+        };
+        match entry {
+            Some(d) => d.knowns.ok_or_else(|| {
+                Fail::refuse(format!(
+                    "value reference {unknown} declares no dependency list: it may depend on every known"
+                ))
+            }),
+            None => Err(Fail::refuse(format!(
+                "value reference {unknown} is not an unknown of the ModelStructure"
+            ))),
+        }
     }
 
     // ---- FMU state -------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 //! What an FMU crate implements: the model behind the generic layer.
 
-use crate::vars::{Values, VarInfo};
+use crate::vars::{Dependency3, Values, Var3, VarInfo};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
@@ -73,6 +73,14 @@ pub trait FmuModel: Clone + Serialize + DeserializeOwned + 'static {
     /// Must contain the layer's categories: logEvents, logStatusWarning, logStatusError,
     /// logStatusFatal, logFmiCalls.
     const LOG_CATEGORIES: &'static [&'static str];
+
+    /// FMI 3.0: the instantiation token, the variables over the value table, the reference of
+    /// the independent variable, and the declared dependencies (generated with the FMI 2.0
+    /// table from the same model description).
+    const INSTANTIATION_TOKEN: &'static str;
+    const VARIABLES3: &'static [Var3];
+    const TIME_VR3: u32;
+    const DEPENDENCIES3: &'static [Dependency3];
 
     /// The model at its start values (also what `fmi2Reset` returns to).
     fn new() -> Self;

@@ -1,38 +1,57 @@
-//! A generic FMI 2.0 export layer: Co-Simulation and Model Exchange from one model.
+//! A generic FMI export layer: FMI 2.0 and FMI 3.0, Co-Simulation and Model Exchange, from one
+//! model.
 //!
-//! An FMU crate implements [`FmuModel`] (start values come from the generated variable table,
-//! physics from the model) and calls [`export_fmu!`] once. This crate owns everything an
-//! importer touches: the C types, all 44 functions (common, Co-Simulation, Model Exchange),
-//! the state machines of FMI 2.0 sections 3.2.3 and 4.2.4, argument checks,
+//! An FMU crate implements [`FmuModel`] (start values come from the generated variable tables,
+//! physics from the model) and calls [`export_fmu!`] once. The version-independent core
+//! (`instance`, `model`, `state`, `vars`, `blob`, `host`, `abi`) holds the instance, its values
+//! and checks, the FMU state and its byte format, logging and panic containment; `fmi2` and
+//! `fmi3` are thin ABI layers over it (C types and entry points). This crate owns everything an
+//! importer touches: all FMI 2.0 functions and all FMI 3.0 functions,
+//! the state machines, argument checks,
 //! logging through the host's callback, FMU state get/set/serialize, and panic containment.
 //! All `unsafe` code of the workspace is in this crate.
 
 #![allow(unsafe_code)]
 
+pub mod abi;
 pub mod blob;
-pub mod ffi;
+pub mod fmi2;
+pub mod fmi3;
+pub mod host;
 pub mod instance;
 pub mod model;
 pub mod state;
-pub mod types;
 pub mod vars;
 
+pub use host::{Standard, Status};
 pub use model::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log};
-pub use vars::{Causality, Values, VarInfo, VarType, Variability, settable_mask};
+pub use vars::{
+    Causality, Dependency3, Values, Var3, VarInfo, VarType, VarType3, Variability, settable_mask,
+};
 
-/// Export the FMI 2.0 C ABI for `$model` from the calling `cdylib`.
-///
-/// Each generated symbol is a one-line forward to the generic function in [`ffi`]; the calling
-/// crate can keep `#![deny(unsafe_code)]` because the expansion allows it locally.
+/// Export both C ABIs, FMI 2.0 and FMI 3.0, for `$model` from the calling `cdylib`: one binary
+/// serves the FMI 2.0 and the FMI 3.0 FMU (the symbol names do not overlap).
 #[macro_export]
 macro_rules! export_fmu {
+    ($model:ty) => {
+        $crate::export_fmi2!($model);
+        $crate::export_fmi3!($model);
+    };
+}
+
+/// Export the FMI 2.0 C ABI for `$model`.
+///
+/// Each generated symbol is a one-line forward to the generic function in [`fmi2::ffi`]; the
+/// calling crate can keep `#![deny(unsafe_code)]` because the expansion allows it locally.
+#[macro_export]
+macro_rules! export_fmi2 {
     ($model:ty) => {
         #[allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
         pub mod fmi2_exports {
             use super::*;
             use std::ffi::{c_char, c_int};
-            use $crate::ffi;
-            use $crate::types::*;
+            use $crate::fmi2::ffi;
+            use $crate::fmi2::types::*;
             type M = $model;
 
             #[unsafe(no_mangle)]

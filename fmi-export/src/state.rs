@@ -40,13 +40,35 @@ impl State {
         1 << self as u32
     }
 
-    pub fn names(mask: u32) -> String {
-        let v: Vec<String> = Self::ALL
+    /// The state's name in a standard: FMI 3.0 calls Co-Simulation's StepComplete Step Mode.
+    pub fn name(self, standard: crate::host::Standard) -> &'static str {
+        match (self, standard) {
+            (State::StepComplete, crate::host::Standard::Fmi3) => "StepMode",
+            (State::Instantiated, _) => "Instantiated",
+            (State::InitializationMode, _) => "InitializationMode",
+            (State::StepComplete, _) => "StepComplete",
+            (State::StepInProgress, _) => "StepInProgress",
+            (State::StepFailed, _) => "StepFailed",
+            (State::StepCanceled, _) => "StepCanceled",
+            (State::Terminated, _) => "Terminated",
+            (State::Error, _) => "Error",
+            (State::Fatal, _) => "Fatal",
+            (State::EventMode, _) => "EventMode",
+            (State::ContinuousTimeMode, _) => "ContinuousTimeMode",
+        }
+    }
+
+    pub fn names(mask: u32, standard: crate::host::Standard) -> String {
+        let v: Vec<&str> = Self::ALL
             .iter()
             .filter(|s| mask & s.bit() != 0)
-            .map(|s| format!("{s:?}"))
+            .map(|s| s.name(standard))
             .collect();
-        v.join(", ")
+        if v.is_empty() {
+            "no state of this instance".into()
+        } else {
+            v.join(", ")
+        }
     }
 }
 

@@ -130,3 +130,31 @@ impl Values {
             && self.real.iter().all(|x| x.is_finite())
     }
 }
+
+/// The FMI 3.0 types the models use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VarType3 {
+    Float64,
+    Int32,
+    /// Int64-backed in FMI 3.0 (fmi3Get/SetInt64), Integer slots in the value table.
+    Enumeration,
+    Boolean,
+}
+
+/// One FMI 3.0 variable: a scalar, or an array spanning the value-table slots `vr .. vr + len`
+/// in row-major order.
+#[derive(Debug, Clone, Copy)]
+pub struct Var3 {
+    pub name: &'static str,
+    pub vr: u32,
+    pub len: u32,
+    pub ty: VarType3,
+}
+
+/// One ModelStructure entry in FMI 3.0 terms: the knowns of `unknown` with their
+/// `fmi3DependencyKind`s, or `None` when it may depend on every known.
+#[derive(Debug, Clone, Copy)]
+pub struct Dependency3 {
+    pub unknown: u32,
+    pub knowns: Option<&'static [(u32, u8)]>,
+}

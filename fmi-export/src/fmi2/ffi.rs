@@ -3,89 +3,51 @@
 //! `export_fmu!` instantiates these for one model as `#[no_mangle]` symbols.
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
-use crate::instance::{CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING, Fail, Instance, Res};
+use super::types::*;
+use crate::abi::{self, slice, slice_mut, string};
+use crate::host::{LogSink, Standard};
+use crate::instance::{Fail, Instance, Res};
 use crate::model::{FmuModel, Interface};
-use crate::state::{self, State};
-use crate::types::*;
+use crate::state;
 use std::ffi::{CStr, c_char, c_int};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
-/// Upper bound on array arguments: far above any real use, and it keeps a garbage `nvr` from
-/// turning into an out-of-bounds slice.
-const MAX_ARRAY: usize = 1 << 24;
-
-unsafe fn instance<'a, M: FmuModel>(c: fmi2Component) -> Option<&'a mut Instance<M>> {
-    if c.is_null() || !(c as usize).is_multiple_of(std::mem::align_of::<Instance<M>>()) {
-        return None;
-    }
-    // SAFETY: non-null and aligned; the magic check below rejects freed and foreign instances
-    // produced by this library. The host promises `c` came from our fmi2Instantiate.
-    let inst = unsafe { &mut *(c as *mut Instance<M>) };
-    (inst.magic == Instance::<M>::MAGIC).then_some(inst)
+/// The host's fmi2CallbackLogger: the message travels as the argument of "%s", never as the
+/// format string.
+struct Fmi2Sink {
+    name: std::ffi::CString,
+    callbacks: CallbackFunctions,
 }
 
-/// Whether an array argument of length `n` can be turned into a slice (NULL is fine only for
-/// an empty array; a garbage length is refused).
-fn check_array(is_null: bool, n: usize, what: &str) -> Res {
-    if is_null {
-        return Err(Fail::refuse(format!(
-            "{what} is NULL but its length is {n}"
-        )));
-    }
-    if n > MAX_ARRAY {
-        return Err(Fail::refuse(format!(
-            "{what} length {n} is implausibly large"
-        )));
-    }
-    Ok(())
-}
-
-unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    check_array(p.is_null(), n, what)?;
-    // SAFETY: non-null, length bounded; the host guarantees n readable elements.
-    Ok(unsafe { std::slice::from_raw_parts(p, n) })
-}
-
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Res<&'a mut [T]> {
-    if n == 0 {
-        return Ok(&mut []);
-    }
-    check_array(p.is_null(), n, what)?;
-    // SAFETY: as above, for n writable elements.
-    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
-}
-
-unsafe fn string(p: fmi2String) -> Option<String> {
-    if p.is_null() {
-        return None;
-    }
-    // SAFETY: the host passes NUL-terminated strings.
-    Some(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
-}
-
-fn category(status: Status) -> &'static str {
-    match status {
-        Status::Fatal => CAT_FATAL,
-        Status::Error => CAT_ERROR,
-        _ => CAT_WARNING,
+impl LogSink for Fmi2Sink {
+    fn emit(&self, status: Status, category: &CStr, message: &CStr) {
+        let Some(logger) = self.callbacks.logger else {
+            return;
+        };
+        // SAFETY: the logger was supplied by the host at instantiation for this purpose; every
+        // pointer passed is a valid NUL-terminated string that outlives the call.
+        unsafe {
+            logger(
+                self.callbacks.component_environment,
+                self.name.as_ptr(),
+                status,
+                category.as_ptr(),
+                c"%s".as_ptr(),
+                message.as_ptr(),
+            );
+        }
     }
 }
 
-/// Run `f` on the instance behind `c` if the call is allowed in its state.
 unsafe fn call<M: FmuModel>(
     c: fmi2Component,
     fname: &str,
     mask: u32,
     f: impl FnOnce(&mut Instance<M>) -> Res,
 ) -> Status {
-    unsafe { call_for::<M>(c, fname, None, mask, f) }
+    unsafe { abi::call::<M>(c, fname, None, mask, f) }
 }
 
-/// [`call`] for a function of one interface only: an instance of the other is refused with a
-/// message naming both, before the state check.
 unsafe fn call_for<M: FmuModel>(
     c: fmi2Component,
     fname: &str,
@@ -93,52 +55,7 @@ unsafe fn call_for<M: FmuModel>(
     mask: u32,
     f: impl FnOnce(&mut Instance<M>) -> Res,
 ) -> Status {
-    // SAFETY: see `instance`.
-    let Some(inst) = (unsafe { instance::<M>(c) }) else {
-        // Nothing to log through: without a valid instance there is no logger.
-        return Status::Error;
-    };
-    if inst.tracing() {
-        inst.log(
-            Status::Ok,
-            CAT_CALLS,
-            &format!("{fname} (state {:?}, t = {})", inst.core.state, inst.time()),
-        );
-    }
-    let r = catch_unwind(AssertUnwindSafe(|| {
-        if let Some(want) = only
-            && want != inst.core.interface
-        {
-            return Err(Fail::refuse(format!(
-                "{fname} is a {want:?} function; this instance was instantiated for {:?}",
-                inst.core.interface
-            )));
-        }
-        inst.check_state(fname, mask).and_then(|()| f(inst))
-    }));
-    match r {
-        Ok(Ok(())) => Status::Ok,
-        Ok(Err(fail)) => {
-            inst.log(
-                fail.status,
-                category(fail.status),
-                &format!("{fname}: {}", fail.msg),
-            );
-            if fail.enter_error {
-                inst.core.state = State::Error;
-            }
-            fail.status
-        }
-        Err(_) => {
-            inst.core.state = State::Fatal;
-            inst.log(
-                Status::Fatal,
-                CAT_FATAL,
-                &format!("{fname}: internal error (a panic was caught); this instance is unusable, free it"),
-            );
-            Status::Fatal
-        }
-    }
+    unsafe { abi::call::<M>(c, fname, only, mask, f) }
 }
 
 pub fn fmi2GetTypesPlatform() -> *const c_char {
@@ -224,20 +141,23 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
                 M::GUID
             ));
         }
-        let inst = Box::new(Instance::<M>::new(&name, interface, cb, logging_on != 0));
+        let sink = Fmi2Sink {
+            name: crate::instance::cstring(&name),
+            callbacks: cb,
+        };
+        let inst = Box::new(Instance::<M>::new(
+            Standard::Fmi2,
+            interface,
+            Box::new(sink),
+            logging_on != 0,
+        ));
         Box::into_raw(inst) as fmi2Component
     }));
     r.unwrap_or(std::ptr::null_mut())
 }
 
 pub unsafe fn fmi2FreeInstance<M: FmuModel>(c: fmi2Component) {
-    // SAFETY: see `instance`.
-    if let Some(inst) = unsafe { instance::<M>(c) } {
-        inst.magic = 0;
-        // SAFETY: allocated by Box::into_raw in fmi2Instantiate, and only freed once (magic).
-        let boxed = unsafe { Box::from_raw(c as *mut Instance<M>) };
-        let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
-    }
+    unsafe { abi::free::<M>(c) }
 }
 
 pub unsafe fn fmi2SetDebugLogging<M: FmuModel>(

@@ -14,17 +14,8 @@ pub type fmi2Boolean = c_int;
 pub type fmi2String = *const c_char;
 pub type fmi2Byte = c_char;
 
-/// `fmi2Status`. Only ever produced by the FMU; statuses coming *in* are read as `c_int`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Status {
-    Ok = 0,
-    Warning = 1,
-    Discard = 2,
-    Error = 3,
-    Fatal = 4,
-    Pending = 5,
-}
+/// `fmi2Status`: the core's status, whose values are the standard's.
+pub use crate::host::Status;
 
 /// `fmi2Type` values.
 pub const FMI2_MODEL_EXCHANGE: c_int = 0;

@@ -1,0 +1,174 @@
+//! What both C ABI layers share: turning raw pointers into safe values, and running a call on an
+//! instance under `catch_unwind` with its state checked and its failure logged.
+
+use crate::host::Status;
+use crate::instance::{CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING, Fail, Instance, Res};
+use crate::model::{FmuModel, Interface};
+use crate::state::State;
+use std::ffi::{CStr, c_char, c_void};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+/// Upper bound on array arguments: far above any real use, and it keeps a garbage length from
+/// turning into an out-of-bounds slice.
+const MAX_ARRAY: usize = 1 << 24;
+
+/// # Safety
+/// `c` is NULL or a pointer the host received from this library's instantiate functions.
+pub unsafe fn instance<'a, M: FmuModel>(c: *mut c_void) -> Option<&'a mut Instance<M>> {
+    if c.is_null() || !(c as usize).is_multiple_of(std::mem::align_of::<Instance<M>>()) {
+        return None;
+    }
+    // SAFETY: non-null and aligned; the magic check below rejects freed and foreign instances
+    // produced by this library. The host promises `c` came from our instantiate functions.
+    let inst = unsafe { &mut *(c as *mut Instance<M>) };
+    (inst.magic == Instance::<M>::MAGIC).then_some(inst)
+}
+
+/// Whether an array argument of length `n` can be turned into a slice (NULL is fine only for
+/// an empty array; a garbage length is refused).
+fn check_array(is_null: bool, n: usize, what: &str) -> Res {
+    if is_null {
+        return Err(Fail::refuse(format!(
+            "{what} is NULL but its length is {n}"
+        )));
+    }
+    if n > MAX_ARRAY {
+        return Err(Fail::refuse(format!(
+            "{what} length {n} is implausibly large"
+        )));
+    }
+    Ok(())
+}
+
+/// # Safety
+/// `p` points to `n` readable elements (or `n` is 0).
+pub unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Res<&'a [T]> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    check_array(p.is_null(), n, what)?;
+    // SAFETY: non-null, length bounded; the host guarantees n readable elements.
+    Ok(unsafe { std::slice::from_raw_parts(p, n) })
+}
+
+/// # Safety
+/// `p` points to `n` writable elements (or `n` is 0).
+pub unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Res<&'a mut [T]> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    check_array(p.is_null(), n, what)?;
+    // SAFETY: as above, for n writable elements.
+    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
+}
+
+/// # Safety
+/// `p` is NULL or a NUL-terminated string.
+pub unsafe fn string(p: *const c_char) -> Option<String> {
+    if p.is_null() {
+        return None;
+    }
+    // SAFETY: the host passes NUL-terminated strings.
+    Some(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
+}
+
+/// Write through an out-pointer, refusing NULL.
+///
+/// # Safety
+/// `p` is NULL or valid for a write of `T`.
+pub unsafe fn put<T>(p: *mut T, v: T, what: &str) -> Res {
+    if p.is_null() {
+        return Err(Fail::refuse(format!("{what} is NULL")));
+    }
+    // SAFETY: non-null out-pointer supplied by the host for this value.
+    unsafe { p.write(v) };
+    Ok(())
+}
+
+fn category(status: Status) -> &'static str {
+    match status {
+        Status::Fatal => CAT_FATAL,
+        Status::Error => CAT_ERROR,
+        _ => CAT_WARNING,
+    }
+}
+
+/// Run `f` on the instance behind `c`: refused if the function belongs to the other interface
+/// (`only`) or is not allowed in the instance's state (`mask`); a failure is logged and, if it
+/// was a failed computation, puts the instance into the Error state; a panic is caught and makes
+/// the instance Fatal.
+///
+/// # Safety
+/// As [`instance`].
+pub unsafe fn call<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    only: Option<Interface>,
+    mask: u32,
+    f: impl FnOnce(&mut Instance<M>) -> Res,
+) -> Status {
+    // SAFETY: see `instance`.
+    let Some(inst) = (unsafe { instance::<M>(c) }) else {
+        // Nothing to log through: without a valid instance there is no logger.
+        return Status::Error;
+    };
+    if inst.tracing() {
+        inst.log(
+            Status::Ok,
+            CAT_CALLS,
+            &format!(
+                "{fname} (state {}, t = {})",
+                inst.state_name(inst.core.state),
+                inst.time()
+            ),
+        );
+    }
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        if let Some(want) = only
+            && want != inst.core.interface
+        {
+            return Err(Fail::refuse(format!(
+                "{fname} is a {want:?} function; this instance was instantiated for {:?}",
+                inst.core.interface
+            )));
+        }
+        inst.check_state(fname, mask).and_then(|()| f(inst))
+    }));
+    match r {
+        Ok(Ok(())) => Status::Ok,
+        Ok(Err(fail)) => {
+            inst.log(
+                fail.status,
+                category(fail.status),
+                &format!("{fname}: {}", fail.msg),
+            );
+            if fail.enter_error {
+                inst.core.state = State::Error;
+            }
+            fail.status
+        }
+        Err(_) => {
+            inst.core.state = State::Fatal;
+            inst.log(
+                Status::Fatal,
+                CAT_FATAL,
+                &format!("{fname}: internal error (a panic was caught); this instance is unusable, free it"),
+            );
+            Status::Fatal
+        }
+    }
+}
+
+/// Free an instance allocated by one of the instantiate functions (checked by its magic).
+///
+/// # Safety
+/// As [`instance`].
+pub unsafe fn free<M: FmuModel>(c: *mut c_void) {
+    // SAFETY: see `instance`.
+    if let Some(inst) = unsafe { instance::<M>(c) } {
+        inst.magic = 0;
+        // SAFETY: allocated by Box::into_raw at instantiation, and only freed once (magic).
+        let boxed = unsafe { Box::from_raw(c as *mut Instance<M>) };
+        let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
+    }
+}
