@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .config import RunSpec
-from .fmu import Slave
+from .fmu import Slave, open_instance
 
 PLANT_ID = "Heli2DofPlant"
 CONTROLLER_ID = "Heli2DofController"
@@ -41,13 +42,14 @@ def time_grid(start: float, stop: float, h: float) -> np.ndarray:
     return t
 
 
-def configure_plant(plant: Slave, spec: RunSpec) -> None:
+def configure_plant(plant: Any, spec: RunSpec) -> None:
     plant.set(spec.plant_values({k: plant.start_value(k) for k in spec.plant_scale}))
 
 
-def simulate(spec: RunSpec, fmu_dir: Path) -> RunResult:
+def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
+    """The run through the FMUs' Co-Simulation interface of FMI `fmi` (2 or 3)."""
     t = time_grid(0.0, spec.stop_time, spec.step)
-    with Slave(fmu_dir / f"{PLANT_ID}.fmu", "plant") as plant, Slave(fmu_dir / f"{CONTROLLER_ID}.fmu", "controller") as ctrl:
+    with open_instance(fmu_dir, PLANT_ID, "plant", fmi) as plant, open_instance(fmu_dir, CONTROLLER_ID, "controller", fmi) as ctrl:
         for s in (plant, ctrl):
             s.instantiate()
             s.setup(0.0, spec.stop_time)

@@ -156,6 +156,43 @@ class Slave:
         self.time = t
         self.call("fmi2DoStep", self._fmu.doStep, currentCommunicationPoint=t, communicationStepSize=h)
 
+    # -- Model Exchange (the names the masters use for both standards) --------------------------
+    def n_states(self) -> int:
+        return len(self.md.derivatives)
+
+    def n_indicators(self) -> int:
+        return int(self.md.numberOfEventIndicators)
+
+    def set_time(self, t: float) -> None:
+        self.time = t
+        self.call("fmi2SetTime", self._fmu.setTime, t)
+
+    def set_states(self, ptr: Any, n: int) -> None:
+        self.call("fmi2SetContinuousStates", self._fmu.setContinuousStates, ptr, n)
+
+    def get_states(self, ptr: Any, n: int) -> None:
+        self.call("fmi2GetContinuousStates", self._fmu.getContinuousStates, ptr, n)
+
+    def get_derivatives(self, ptr: Any, n: int) -> None:
+        self.call("fmi2GetDerivatives", self._fmu.getDerivatives, ptr, n)
+
+    def get_indicators(self, ptr: Any, n: int) -> None:
+        self.call("fmi2GetEventIndicators", self._fmu.getEventIndicators, ptr, n)
+
+    def get_nominals(self, ptr: Any, n: int) -> None:
+        self.call("fmi2GetNominalsOfContinuousStates", self._fmu.getNominalsOfContinuousStates, ptr, n)
+
+    def enter_event_mode(self) -> None:
+        self.call("fmi2EnterEventMode", self._fmu.enterEventMode)
+
+    def enter_continuous_time_mode(self) -> None:
+        self.call("fmi2EnterContinuousTimeMode", self._fmu.enterContinuousTimeMode)
+
+    def update_discrete_states(self) -> tuple[bool, bool, float | None]:
+        """(another pass needed, terminate, next event time or None)."""
+        needed, terminate, _, _, defined, t_next = self.call("fmi2NewDiscreteStates", self._fmu.newDiscreteStates)
+        return bool(needed), bool(terminate), (float(t_next) if defined else None)
+
     @property
     def raw(self) -> Any:
         """The fmpy object (FMU2Slave or FMU2Model) for calls this class does not wrap."""
@@ -176,3 +213,12 @@ class Slave:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def open_instance(fmu_dir: Path, model_id: str, name: str, fmi: int = 2, model_exchange: bool = False) -> Any:
+    """An instance of `model_id` from `fmu_dir` (FMI 2.0) or `fmu_dir/fmi3` (FMI 3.0)."""
+    if fmi == 3:
+        from .fmu3 import Slave3
+
+        return Slave3(fmu_dir / "fmi3" / f"{model_id}.fmu", name, model_exchange=model_exchange)
+    return Slave(fmu_dir / f"{model_id}.fmu", name, model_exchange=model_exchange)

@@ -46,18 +46,25 @@ def max_differences(a: RunResult, b: RunResult) -> tuple[dict[str, float], dict[
     return out, at
 
 
-def compare_model_exchange(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], done_is_me: bool,
-                           stage: Callable[[str], None], solver: Solver = Solver()) -> list[Difference]:
-    """FMI 2 Model Exchange against 1-ms co-simulation for `specs` (SRASMC): `done` holds the
-    runs already made through one of them; the other is run here."""
+def _identical(a: RunResult, b: RunResult) -> bool:
+    return all(np.array_equal(a.columns[k], b.columns[k]) for k in a.columns)
+
+
+def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], done_as: tuple[str, int],
+            stage: Callable[[str], None], solver: Solver = Solver()) -> list[Difference]:
+    """Every interface against the FMI 2.0 co-simulation at the communication step, for `specs`
+    (SRASMC): FMI 2 ME, FMI 3 CS and FMI 3 ME. `done` holds the runs already made through
+    `done_as` (interface, FMI version); those are reused, the others run here."""
     rows: list[Difference] = []
     for i, spec in enumerate(specs):
-        if done_is_me:
-            stage(f"co-simulation {i + 1}/{len(specs)} for the interface table: {spec.name}")
-            me, cs = done[spec.name], simulate(spec, fmu_dir)
-        else:
-            stage(f"Model Exchange {i + 1}/{len(specs)} for the interface table: {spec.name} ({solver.method}, rtol {solver.rtol:g})")
-            me, cs = simulate_me(spec, fmu_dir, solver), done[spec.name]
+        runs: dict[tuple[str, int], RunResult] = {done_as: done[spec.name]}
+        for key in (("cs", 2), ("me", 2), ("cs", 3), ("me", 3)):
+            if key not in runs:
+                stage(f"interface table {i + 1}/{len(specs)}: {spec.name} through FMI {key[1]} {key[0].upper()}")
+                runs[key] = (simulate_me(spec, fmu_dir, solver, fmi=key[1]) if key[0] == "me"
+                             else simulate(spec, fmu_dir, fmi=key[1]))
+        cs = runs[("cs", 2)]
+        me = runs[("me", 2)]
         d, at = max_differences(cs, me)
         stage(f"co-simulation at {spec.step / FINE_STEP_FACTOR:g} s for the comparison: {spec.name}")
         ratio, fd = _refinement(spec, fmu_dir, me, d)
@@ -74,8 +81,21 @@ def compare_model_exchange(specs: list[RunSpec], fmu_dir: Path, done: dict[str, 
             note += (f", slower than first order; with the dead zone off (sigma = 0) it is {ratio_off:.2g}x, so the rest "
                      "comes from the co-simulation switching the dead zone once per step: where ||s|| stays near "
                      "sigma it chatters between adapting and not, and that converges slowly as the step shrinks")
-        stats = me.log[-1].removeprefix("[memaster] ")
-        rows.append(Difference(spec.scenario, f"FMI 2 ME, {stats}", d, at, fd, note))
+        stats = me.log[-1].removeprefix("[memaster] FMI 2, ")
+        rows.append(Difference(spec.scenario, f"FMI 2 ME ({stats})", d, at, fd, note))
+        cs3 = runs[("cs", 3)]
+        d3, at3 = max_differences(cs, cs3)
+        same = _identical(cs, cs3)
+        rows.append(Difference(spec.scenario, "FMI 3 CS", d3, at3, None,
+                               "bit-identical: the same binary and the same arithmetic behind the other ABI" if same
+                               else "differs from FMI 2 CS although both run the same code: a defect to report"))
+        me3 = runs[("me", 3)]
+        dm, atm = max_differences(cs, me3)
+        same_me = _identical(me, me3)
+        rows.append(Difference(spec.scenario, f"FMI 3 ME ({me3.log[-1].removeprefix('[memaster] FMI 3, ')})", dm, atm, fd,
+                               ("identical to FMI 2 ME (the same states and derivatives behind the other ABI), so "
+                                "the same reason as FMI 2 ME") if same_me else
+                               f"differs from FMI 2 ME by {max_differences(me, me3)[0]['theta']:.2e} rad: a defect to report"))
     return rows
 
 

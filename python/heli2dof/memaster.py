@@ -20,7 +20,7 @@ import numpy as np
 
 from .config import RunSpec
 from .cosim import CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, RunResult, configure_plant, time_grid
-from .fmu import FmuError, Slave
+from .fmu import FmuError, open_instance
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 # A state event inside this distance of the previous one is one event seen twice.
@@ -43,12 +43,12 @@ def _buf(n: int) -> tuple[np.ndarray, Any]:
 class Loop:
     """The two ME instances and the coupling, evaluated at (t, y)."""
 
-    def __init__(self, plant: Slave, ctrl: Slave) -> None:
+    def __init__(self, plant: Any, ctrl: Any) -> None:
         self.plant, self.ctrl = plant, ctrl
-        self.np = len(plant.md.derivatives)
-        self.nc = len(ctrl.md.derivatives)
-        self.nz = ctrl.md.numberOfEventIndicators
-        if plant.md.numberOfEventIndicators:
+        self.np = plant.n_states()
+        self.nc = ctrl.n_states()
+        self.nz = ctrl.n_indicators()
+        if plant.n_indicators():
             raise FmuError(f"{PLANT_ID}: the master expects a plant without event indicators")
         self.y_vr = plant.vrs(MEASURED)
         self.u_vr = plant.vrs(["Vp", "Vy"])
@@ -63,13 +63,13 @@ class Loop:
         self.evaluations = 0
 
     def states(self) -> np.ndarray:
-        self.plant.call("fmi2GetContinuousStates", self.plant.raw.getContinuousStates, self.xp_p, self.np)
-        self.ctrl.call("fmi2GetContinuousStates", self.ctrl.raw.getContinuousStates, self.xc_p, self.nc)
+        self.plant.get_states(self.xp_p, self.np)
+        self.ctrl.get_states(self.xc_p, self.nc)
         return np.concatenate([self.xp, self.xc])
 
     def nominals(self) -> np.ndarray:
-        self.plant.call("fmi2GetNominalsOfContinuousStates", self.plant.raw.getNominalsOfContinuousStates, self.xp_p, self.np)
-        self.ctrl.call("fmi2GetNominalsOfContinuousStates", self.ctrl.raw.getNominalsOfContinuousStates, self.xc_p, self.nc)
+        self.plant.get_nominals(self.xp_p, self.np)
+        self.ctrl.get_nominals(self.xc_p, self.nc)
         return np.concatenate([self.xp, self.xc])
 
     def couple(self) -> None:
@@ -84,12 +84,11 @@ class Loop:
         if self._at == key:
             return
         for s in (self.plant, self.ctrl):
-            s.time = t
-            s.call("fmi2SetTime", s.raw.setTime, t)
+            s.set_time(t)
         self.xp[:] = y[: self.np]
         self.xc[:] = y[self.np :]
-        self.plant.call("fmi2SetContinuousStates", self.plant.raw.setContinuousStates, self.xp_p, self.np)
-        self.ctrl.call("fmi2SetContinuousStates", self.ctrl.raw.setContinuousStates, self.xc_p, self.nc)
+        self.plant.set_states(self.xp_p, self.np)
+        self.ctrl.set_states(self.xc_p, self.nc)
         self.couple()
         self._at = key
 
@@ -99,13 +98,13 @@ class Loop:
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         self.load(t, y)
         self.evaluations += 1
-        self.plant.call("fmi2GetDerivatives", self.plant.raw.getDerivatives, self.dp_p, self.np)
-        self.ctrl.call("fmi2GetDerivatives", self.ctrl.raw.getDerivatives, self.dc_p, self.nc)
+        self.plant.get_derivatives(self.dp_p, self.np)
+        self.ctrl.get_derivatives(self.dc_p, self.nc)
         return np.concatenate([self.dp, self.dc])
 
     def indicators(self, t: float, y: np.ndarray) -> np.ndarray:
         self.load(t, y)
-        self.ctrl.call("fmi2GetEventIndicators", self.ctrl.raw.getEventIndicators, self.z_p, self.nz)
+        self.ctrl.get_indicators(self.z_p, self.nz)
         return self.z[: self.nz].copy()
 
     def event_iteration(self) -> float | None:
@@ -116,11 +115,11 @@ class Loop:
             self.couple()
             again = False
             for s in (self.plant, self.ctrl):
-                needed, terminate, _, _, defined, t_next = s.call("fmi2NewDiscreteStates", s.raw.newDiscreteStates)
+                needed, terminate, t_next = s.update_discrete_states()
                 if terminate:
                     raise FmuError(f"{s.model_identifier}: requested termination at t = {s.time:g}; log: {s.log[-1] if s.log else ''}")
                 again |= needed
-                if defined:
+                if t_next is not None:
                     next_time = t_next if next_time is None else min(next_time, t_next)
             if not again:
                 self.couple()
@@ -140,12 +139,13 @@ def _event_functions(loop: Loop) -> list[Callable[[float, np.ndarray], float]]:
     return [make(i) for i in range(loop.nz)]
 
 
-def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver()) -> RunResult:
+def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver(), fmi: int = 2) -> RunResult:
+    """The run through the FMUs' Model Exchange interface of FMI `fmi` (2 or 3)."""
     from scipy.integrate import solve_ivp
 
     grid = time_grid(0.0, spec.stop_time, spec.step)
-    with Slave(fmu_dir / f"{PLANT_ID}.fmu", "plant", model_exchange=True) as plant, Slave(
-        fmu_dir / f"{CONTROLLER_ID}.fmu", "controller", model_exchange=True
+    with open_instance(fmu_dir, PLANT_ID, "plant", fmi, True) as plant, open_instance(
+        fmu_dir, CONTROLLER_ID, "controller", fmi, True
     ) as ctrl:
         for s in (plant, ctrl):
             s.instantiate()
@@ -159,7 +159,7 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver()) -> RunR
         ctrl.exit_init()
         next_time = loop.event_iteration()
         for s in (plant, ctrl):
-            s.call("fmi2EnterContinuousTimeMode", s.raw.enterContinuousTimeMode)
+            s.enter_continuous_time_mode()
         atol = solver.rtol * loop.nominals()
         events = _event_functions(loop)
 
@@ -213,10 +213,10 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver()) -> RunR
                 raise FmuError(f"more than {MAX_EVENTS} events by t = {t:g}: the switching chatters")
             loop.load(t, y)
             for s in (plant, ctrl):
-                s.call("fmi2EnterEventMode", s.raw.enterEventMode)
+                s.enter_event_mode()
             next_time = loop.event_iteration()
             for s in (plant, ctrl):
-                s.call("fmi2EnterContinuousTimeMode", s.raw.enterContinuousTimeMode)
+                s.enter_continuous_time_mode()
             y = loop.states()
             if sol.status == 1:
                 # Step off the located root so that the solver does not find it again at once.
@@ -229,7 +229,7 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver()) -> RunR
             ctrl.get_real(ctrl.vrs(["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"])),
         )}
         params["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
-        log = plant.log + ctrl.log + [f"[memaster] {solver.method} rtol {solver.rtol:g}: {loop.evaluations} right-hand sides, {n_events} events"]
+        log = plant.log + ctrl.log + [f"[memaster] FMI {fmi}, {solver.method} rtol {solver.rtol:g}: {loop.evaluations} right-hand sides, {n_events} events"]
 
     out: dict[str, np.ndarray] = {"time": grid}
     out.update(cols)

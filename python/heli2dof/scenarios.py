@@ -72,6 +72,8 @@ def parser(prog: str = "heli2dof scenarios") -> OneLineParser:
     p.add_argument("--interface", choices=("cs", "me"), default="cs",
                    help="cs (default): FMI 2 Co-Simulation at the communication step; me: FMI 2 Model Exchange, "
                         "both FMUs integrated as one ODE by solve_ivp (SRASMC only)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="2 (default): the FMI 2.0 FMUs in --fmu-dir; 3: the FMI 3.0 FMUs in --fmu-dir/fmi3")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
     return p
 
@@ -110,7 +112,7 @@ def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
     from .config import apply_overrides, load, runs
     from .validate import Catalogue, UsageError, check_data, check_run, choose
 
-    for fmu in ("Heli2DofPlant.fmu", "Heli2DofController.fmu"):
+    for fmu in ("Heli2DofPlant.fmu", "Heli2DofController.fmu", "fmi3/Heli2DofPlant.fmu", "fmi3/Heli2DofController.fmu"):
         if not (args.fmu_dir / fmu).is_file():
             raise UsageError(f"--fmu-dir {args.fmu_dir}: {fmu} not found there (build it with `cargo xtask fmus`)")
     if args.out.exists() and not args.out.is_dir():
@@ -171,10 +173,12 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
         with Staging(args.out) as st:
             for i, spec in enumerate(specs):
                 progress.bar(i, len(specs), spec.name)
-                run = simulate_me if args.interface == "me" else simulate
-                results.append(run(spec, args.fmu_dir))
+                if args.interface == "me":
+                    results.append(simulate_me(spec, args.fmu_dir, fmi=args.fmi))
+                else:
+                    results.append(simulate(spec, args.fmu_dir, fmi=args.fmi))
             progress.bar(len(specs), len(specs), "done")
-            write_outputs(st, results, data, args.fmu_dir, args.csv, progress.stage, args.interface)
+            write_outputs(st, results, data, args.fmu_dir, args.csv, progress.stage, args.interface, args.fmi)
             progress.stage(f"moving {len(st.files)} files into {args.out}/")
     except FmuError as e:
         print(f"\n{prog}: {e}\nNo results were written.", file=sys.stderr)

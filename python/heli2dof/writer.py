@@ -105,7 +105,7 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
 
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], fmu_dir: Path, csv_mode: str,
-                  stage: Callable[[str], None], interface: str = "cs") -> None:
+                  stage: Callable[[str], None], interface: str = "cs", fmi: int = 2) -> None:
     stage(f"metrics of {len(results)} runs")
     metrics = [run_metrics(r) for r in results]
     stage(f"CSVs ({csv_mode})")
@@ -118,14 +118,14 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], f
     variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items()}
     extra = beyond_summary(metrics) if any(m["variant"] for m in metrics) else []
     main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
-    diffs = interfaces.compare_model_exchange([r.spec for r in main_srasmc], fmu_dir,
-                                              {r.spec.name: r for r in main_srasmc}, interface == "me", stage)
+    diffs = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
+                               (interface, fmi), stage)
     stage("claims, report, metrics.json")
     st.path("report.md").write_text(report.render(specs, metrics, claims, figs, variant_titles, extra,
-                                                  interfaces.table(diffs) if diffs else [], interface))
+                                                  interfaces.table(diffs) if diffs else [], interface, fmi))
     st.path("claims.txt").write_text("\n".join(report.claims_table(claims)) + "\n")
     with open(st.path("metrics.json"), "w") as f:
-        json.dump({"interface": interface, "runs": metrics, "claims": [asdict(c) for c in claims],
+        json.dump({"interface": interface, "fmi": fmi, "runs": metrics, "claims": [asdict(c) for c in claims],
                    "specs": [asdict(s) for s in specs], "interfaces": [asdict(d) for d in diffs]}, f, indent=1)
     stage("SSP package")
     ssp.build(fmu_dir, st.path("HeliClosedLoop.ssp"), ssp.scenario_sets(data))

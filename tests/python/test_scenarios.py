@@ -135,8 +135,14 @@ def test_unknown_scenario_is_a_usage_error(tmp_path: Path, fmu_dir: Path) -> Non
 
 def test_report_compares_model_exchange_with_the_cosimulation(results: Path) -> None:
     data = json.loads((results / "metrics.json").read_text())
-    rows = {d["scenario"]: d for d in data["interfaces"]}
+    rows = {d["scenario"]: d for d in data["interfaces"] if d["interface"].startswith("FMI 2 ME")}
     assert sorted(rows) == list(SCEN)
+    for d in data["interfaces"]:
+        if d["interface"] == "FMI 3 CS":
+            # The same binary behind the other ABI: bit for bit.
+            assert all(v == 0.0 for v in d["max_abs"].values()) and d["note"].startswith("bit-identical"), d
+        elif d["interface"].startswith("FMI 3 ME"):
+            assert d["note"].startswith("identical to FMI 2 ME"), d
     for s, d in rows.items():
         # The continuous-time loop is close to the 1-ms co-simulation, but not identical: the
         # co-simulation holds the voltage over each step.
@@ -147,7 +153,7 @@ def test_report_compares_model_exchange_with_the_cosimulation(results: Path) -> 
     # difference is first order in the step.
     assert "first order in the step" in rows["S1"]["note"]
     report = (results / "report.md").read_text()
-    assert "## Interfaces" in report and report.count("| FMI 2 ME") == 4
+    assert "## Interfaces" in report and report.count("| FMI 2 ME") == 4 and report.count("| FMI 3 CS |") == 4
 
 
 def test_model_exchange_interface_runs_the_scenarios(tmp_path: Path, fmu_dir: Path, results: Path) -> None:
@@ -164,5 +170,12 @@ def test_model_exchange_interface_runs_the_scenarios(tmp_path: Path, fmu_dir: Pa
         assert a < 0.4 and b < 0.4 and abs(a - b) < 0.01, (m["run"], a, b)
     a = np.loadtxt(tmp_path / "S3_srasmc.csv", delimiter=",", skiprows=1)
     assert a.shape[0] == 10_001
+    # FMI 3.0 Co-Simulation writes the same CSVs as FMI 2.0, bit for bit.
+    out3 = tmp_path / "fmi3"
+    r = run_scenarios(out3, fmu_dir, "--fmi", "3", "--no-variants", "--scenarios", "S2", "--csv", "full")
+    assert r.returncode == 0, r.stderr
+    for law in LAWS:
+        assert (out3 / f"S2_{law}.csv").read_bytes() == (results / f"S2_{law}.csv").read_bytes()
+    assert "FMI 3.0 FMUs" in (out3 / "report.md").read_text()
     r = run_scenarios(tmp_path / "x", fmu_dir, "--interface", "me", "--laws", "smc")
     assert r.returncode == 2 and "--laws smc with --interface me" in r.stderr and not (tmp_path / "x").exists()
