@@ -847,9 +847,10 @@ impl<M: FmuModel> Instance<M> {
         Ok(())
     }
 
-    /// The declared dependencies of `unknown` in the current mode (the initial unknowns'
-    /// in Initialization Mode).
-    pub fn dependencies3(&self, unknown: u32) -> Res<&'static [(u32, u8)]> {
+    /// The declared dependencies of `unknown` in the current mode (the initial unknowns' in
+    /// Initialization Mode). An entry without a dependency list depends on every known: those
+    /// are listed (as `dependent`), so that a host always gets a complete answer.
+    pub fn dependencies3(&self, unknown: u32) -> Res<Vec<(u32, u8)>> {
         let init = self.core.state == State::InitializationMode;
         let mut found = M::DEPENDENCIES3.iter().filter(|d| d.unknown == unknown);
         let entry = if init {
@@ -858,15 +859,40 @@ impl<M: FmuModel> Instance<M> {
             found.next()
         };
         match entry {
-            Some(d) => d.knowns.ok_or_else(|| {
-                Fail::refuse(format!(
-                    "value reference {unknown} declares no dependency list: it may depend on every known"
-                ))
+            Some(d) => Ok(match d.knowns {
+                Some(k) => k.to_vec(),
+                None => Self::all_knowns3(init),
             }),
             None => Err(Fail::refuse(format!(
                 "value reference {unknown} is not an unknown of the ModelStructure"
             ))),
         }
+    }
+
+    /// The knowns of FMI 3.0: in Initialization Mode the inputs, the parameters and time;
+    /// otherwise the inputs and the continuous states.
+    fn all_knowns3(init: bool) -> Vec<(u32, u8)> {
+        const DEPENDENT: u8 = 5;
+        let mut out: Vec<(u32, u8)> = M::VARIABLES3
+            .iter()
+            .filter(|v| {
+                let Some(info) = M::VARIABLES.get(v.vr as usize) else {
+                    return false;
+                };
+                match info.causality {
+                    Causality::Input => true,
+                    Causality::Parameter => {
+                        init && info.variability != crate::vars::Variability::Constant
+                    }
+                    _ => !init && M::STATES.contains(&v.vr),
+                }
+            })
+            .map(|v| (v.vr, DEPENDENT))
+            .collect();
+        if init {
+            out.push((M::TIME_VR3, DEPENDENT));
+        }
+        out
     }
 
     // ---- FMU state -------------------------------------------------------------------------

@@ -511,14 +511,14 @@ pub unsafe fn fmi3GetVariableDependencies<M: FmuModel>(
             let e1 = slice_mut(element_of_independents, n, "elementIndicesOfIndependents[]")?;
             let k = slice_mut(kinds, n, "dependencyKinds[]")?;
             // providesPerElementDependencies = "false": element index 0 is the whole variable.
-            for (j, (vr, kind)) in d.iter().enumerate() {
+            for (j, (vr, kind)) in d.iter().copied().enumerate() {
                 if let (Some(a), Some(b), Some(x), Some(y)) =
                     (e0.get_mut(j), ind.get_mut(j), e1.get_mut(j), k.get_mut(j))
                 {
                     *a = 0;
-                    *b = *vr;
+                    *b = vr;
                     *x = 0;
-                    *y = i32::from(*kind);
+                    *y = i32::from(kind);
                 }
             }
             Ok(())
