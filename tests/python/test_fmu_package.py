@@ -18,7 +18,7 @@ SetReal SetInteger SetBoolean SetString GetFMUstate SetFMUstate FreeFMUstate Ser
 SerializeFMUstate DeSerializeFMUstate GetDirectionalDerivative SetRealInputDerivatives
 GetRealOutputDerivatives DoStep CancelStep GetStatus GetRealStatus GetIntegerStatus GetBooleanStatus
 GetStringStatus""".split()
-ME_STUBS = """EnterEventMode NewDiscreteStates EnterContinuousTimeMode CompletedIntegratorStep SetTime
+ME_FUNCTIONS = """EnterEventMode NewDiscreteStates EnterContinuousTimeMode CompletedIntegratorStep SetTime
 SetContinuousStates GetDerivatives GetEventIndicators GetContinuousStates GetNominalsOfContinuousStates""".split()
 SYSTEM_LIBS = re.compile(r"^(linux-vdso|libc|libm|libgcc_s|ld-linux-x86-64|libpthread|libdl|librt)\.so")
 
@@ -30,38 +30,69 @@ def fmu(request: pytest.FixtureRequest, fmu_dir: Path) -> Path:
     return fmu_dir / f"{request.param}.fmu"
 
 
+@pytest.fixture(params=[(v, m) for v in ("2.0", "3.0") for m in FMUS], ids=lambda p: f"{p[1]}-FMI{p[0]}")
+def any_fmu(request: pytest.FixtureRequest, fmu_dir: Path) -> Path:
+    version, model = request.param
+    return fmu_dir / ("fmi3" if version == "3.0" else "") / f"{model}.fmu"
+
+
+def is_fmi3(fmu: Path) -> bool:
+    return fmu.parent.name == "fmi3"
+
+
 def extract_so(fmu: Path, tmp_path: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
-        name = f"binaries/linux64/{fmu.stem}.so"
+        name = f"binaries/{'x86_64-linux' if is_fmi3(fmu) else 'linux64'}/{fmu.stem}.so"
         z.extract(name, tmp_path)
     return tmp_path / name
 
 
-def test_fmpy_validate_finds_no_problems(fmu: Path) -> None:
-    assert validate_fmu(str(fmu)) == []
+def test_fmpy_validate_finds_no_problems(any_fmu: Path) -> None:
+    assert validate_fmu(str(any_fmu)) == []
 
 
-def test_fmu_manipulation_toolbox_check_passes(fmu: Path) -> None:
+def test_fmu_manipulation_toolbox_check_passes(any_fmu: Path) -> None:
     fmutool = Path(sys.executable).parent / "fmutool"
-    r = subprocess.run([str(fmutool), "-input", str(fmu), "-check"], capture_output=True, text=True)
+    r = subprocess.run([str(fmutool), "-input", str(any_fmu), "-check"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "compliant with FMI-2.0" in r.stdout + r.stderr
+    version = "3.0" if is_fmi3(any_fmu) else "2.0"
+    assert f"compliant with FMI-{version}" in r.stdout + r.stderr
+    assert f"No semantic error against the FMI-{version[0]} standard" in r.stdout + r.stderr
 
 
-def test_exports_exactly_the_fmi2_api(fmu: Path, tmp_path: Path) -> None:
-    so = extract_so(fmu, tmp_path)
+def test_exports_exactly_both_apis(any_fmu: Path, tmp_path: Path) -> None:
+    """One binary serves both FMUs: every function of both standards' headers, nothing else."""
+    import fmpy
+    from fmi3_abi import header_functions
+
+    so = extract_so(any_fmu, tmp_path)
     out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
     symbols = {line.split()[-1] for line in out.splitlines() if line.strip()}
-    assert symbols == {f"fmi2{n}" for n in COMMON_CS + ME_STUBS}
-    assert len(COMMON_CS) == 34 and len(ME_STUBS) == 10
+    fmi3 = header_functions(Path(fmpy.__file__).parent / "c-code" / "fmi3Functions.h")
+    assert symbols == {f"fmi2{n}" for n in COMMON_CS + ME_FUNCTIONS} | fmi3
+    assert len(COMMON_CS) == 34 and len(ME_FUNCTIONS) == 10
 
 
-def test_binary_depends_only_on_system_libraries(fmu: Path, tmp_path: Path) -> None:
-    so = extract_so(fmu, tmp_path)
+def test_binary_depends_only_on_system_libraries(any_fmu: Path, tmp_path: Path) -> None:
+    so = extract_so(any_fmu, tmp_path)
     out = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout
     libs = [line.split()[0] for line in out.splitlines() if line.strip()]
     assert libs, out
     assert all(SYSTEM_LIBS.match(Path(lib).name) for lib in libs), libs
+
+
+def test_fmi3_archive_layout(fmu_dir: Path) -> None:
+    for model in FMUS:
+        with zipfile.ZipFile(fmu_dir / "fmi3" / f"{model}.fmu") as z:
+            names = z.namelist()
+            assert names == sorted(names)
+            assert set(names) == {"modelDescription.xml", "documentation/index.html", f"binaries/x86_64-linux/{model}.so",
+                                  "terminalsAndIcons/terminalsAndIcons.xml"}
+            assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in z.infolist())
+            binary = z.read(f"binaries/x86_64-linux/{model}.so")
+        # The same binary as the FMI 2.0 FMU.
+        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z2:
+            assert binary == z2.read(f"binaries/linux64/{model}.so")
 
 
 def test_archive_layout_is_deterministic_and_documented(fmu: Path) -> None:
