@@ -3,7 +3,9 @@
 //! and 3.0, Co-Simulation and Model Exchange with its forward Euler) must run the plant to the
 //! same fall under gravity as our co-simulation.
 
-#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+#![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
+// fmi-rs's simulators take an `Arc<Recorder>` whose recorder is not `Sync`; it never leaves this thread.
+#![allow(clippy::arc_with_non_send_sync)]
 
 use fmi_rs::sim::solver::ForwardEulerFactory;
 use std::path::{Path, PathBuf};
