@@ -117,7 +117,7 @@ pub fn g0(p: &PlantParams, theta: f64) -> Mat2 {
 
 /// The parameter combinations eq. (1) uses, computed once per parameter set: the integrator
 /// evaluates eq. (1) four times per RK4 step, and divisions are the slowest operations in it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Coefficients {
     pub(crate) kpp: f64,
     pub(crate) kpy: f64,

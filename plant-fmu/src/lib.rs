@@ -19,6 +19,8 @@ use md::vr;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Plant {
     params: PlantParams,
+    /// eq. (1)'s coefficients of `params`, for the Model Exchange right-hand side.
+    coef: Coefficients,
     method: Method,
     h_max: f64,
     v_max: f64,
@@ -114,6 +116,7 @@ impl FmuModel for Plant {
     fn new() -> Self {
         Self {
             params: PlantParams::NOMINAL,
+            coef: Coefficients::of(&PlantParams::NOMINAL),
             method: Method::Rk4,
             h_max: 1e-3,
             v_max: 24.0,
@@ -141,6 +144,7 @@ impl FmuModel for Plant {
         }
         *self = Self {
             params: p,
+            coef: Coefficients::of(&p),
             method,
             h_max: v.r(vr::H_MAX),
             v_max: v.r(vr::V_MAX),
@@ -160,16 +164,16 @@ impl FmuModel for Plant {
 
     fn calculate(&mut self, v: &mut Values, ctx: Ctx, _log: &mut Log) -> Result<(), String> {
         // In initialization mode parameters may still change: read them, not the cache.
-        let (params, v_max, dist) = if ctx.initializing {
+        let (coef, v_max, dist) = if ctx.initializing {
             write_state(v, &initial_state(v));
-            (params(v), v.r(vr::V_MAX), disturbance(v))
+            (Coefficients::of(&params(v)), v.r(vr::V_MAX), disturbance(v))
         } else {
-            (self.params, self.v_max, self.dist)
+            (self.coef, self.v_max, self.dist)
         };
         let u = applied_voltages(v, v_max);
         let s = state(v);
         let d = Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)) + dist.at(ctx.time);
-        let a = Coefficients::of(&params).acceleration(&s.x, &s.dx, &u, &d);
+        let a = coef.acceleration(&s.x, &s.dx, &u, &d);
         if !a.iter().all(|x| x.is_finite()) {
             return Err(format!(
                 "eq. (1) gives a non-finite acceleration at t = {} (state {s:?}, voltages {u:?}, disturbance {d:?})",
@@ -187,7 +191,7 @@ impl FmuModel for Plant {
         let s = state(v);
         let raw = Vec2::new(v.r(vr::VP), v.r(vr::VY));
         let u = applied_voltages(v, self.v_max);
-        let j = Coefficients::of(&self.params).acceleration_jacobian(&s.x, &s.dx, &u);
+        let j = self.coef.acceleration_jacobian(&s.x, &s.dx, &u);
         let n = KNOWNS.len();
         let mut data = vec![0.0; UNKNOWNS.len() * n];
         let mut put = |row: usize, col: usize, x: f64| {

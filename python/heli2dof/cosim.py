@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .config import RunSpec
-from .fmu import Slave, open_instance
+from .fmu import open_instance
 
 PLANT_ID = "Heli2DofPlant"
 CONTROLLER_ID = "Heli2DofController"

@@ -143,7 +143,6 @@ def call(fmu: Fmu3, i: Instance3, fn: str, blob: bytes) -> int:
         return lib.fmi3SetInt64(c, enum, n, (C.c_int64 * 1)(3 if fmu.plant else 1), n)
     if fn.startswith(("fmi3GetInt32", "fmi3SetInt32", "fmi3GetBoolean", "fmi3SetBoolean")) or any(
             fn in (f"fmi3Get{t}", f"fmi3Set{t}") for t in ABSENT_TYPES):
-        t = fn[7:]
         arr = (SIGNATURES[fn][1][3]._type_ * 1)()
         return getattr(lib, fn)(c, u, 0, arr, 0)
     if fn in ("fmi3GetBinary", "fmi3SetBinary"):
@@ -256,7 +255,6 @@ def test_model_exchange_call_in_state(fmu: Fmu3, blobs: dict[bool, bytes], fn: s
 
 def test_instantiation_refusals(fmu: Fmu3) -> None:
     log: list[str] = []
-    cb = fmu.lib.SIG_LOG if hasattr(fmu.lib, "SIG_LOG") else None  # noqa: F841 (kept alive below)
     from fmi3_abi import LOG
     logger = LOG(lambda env, st, cat, msg: log.append(msg.decode()))
     tok = fmu.token.encode()
