@@ -403,20 +403,51 @@ impl FmuModel for Controller {
         let out = cfg
             .output(&est, &m, &r)
             .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;
+        v.set_r(vr::VP, out.u.x);
+        v.set_r(vr::VY, out.u.y);
+        v.set_r(vr::S_THETA, out.s.x);
+        v.set_r(vr::S_PSI, out.s.y);
+        v.set_r(vr::E_THETA, out.e.x);
+        v.set_r(vr::E_PSI, out.e.y);
+        v.set_r(vr::THETA_D, r.x.x);
+        v.set_r(vr::PSI_D, r.x.y);
+        v.set_b(vr::SATURATED, out.saturated);
+        if ctx.initializing {
+            write_estimates(v, &est);
+        }
+        self.last = out;
+        Ok(())
+    }
+
+    fn calculate_derived(&mut self, v: &mut Values, ctx: Ctx) -> Result<(), String> {
+        let t = ctx.time;
+        let fresh;
+        let (cfg, source, ramp) = if ctx.initializing {
+            fresh = (config(v)?, reference_source(v)?);
+            (&fresh.0, &fresh.1, v.r(vr::DEAD_ZONE_RAMP))
+        } else {
+            (&self.cfg, &self.reference, self.ramp)
+        };
+        let me = ctx.interface == Interface::ModelExchange;
+        // The estimates `calculate` used for the current output.
+        let est = if ctx.initializing || me {
+            read_estimates(v)
+        } else {
+            self.est
+        };
+        let out = self.last;
         let ad = ContinuousAdaptation {
             cfg,
             det_min: self.det_min,
             det_sign: self.det_sign,
-            ramp: if ctx.initializing {
-                v.r(vr::DEAD_ZONE_RAMP)
-            } else {
-                self.ramp
-            },
+            ramp,
         };
         let mode = self.mode_at(me, &ad, &est, &out);
         let (dw, dg) = ad.rates(mode, &out);
         // Everything is computed before anything is written: a failure changes nothing.
         let z = if me {
+            let m = measurement(v);
+            let r = reference_at(source, v, t);
             let raw = continuous::unclamped(cfg, &est, &m, &r)
                 .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?;
             Some(ad.indicators(mode, &est, &out, &raw))
@@ -434,18 +465,6 @@ impl FmuModel for Controller {
         } else {
             (heli::Mat5x2::zeros(), heli::Mat2::zeros())
         };
-        v.set_r(vr::VP, out.u.x);
-        v.set_r(vr::VY, out.u.y);
-        v.set_r(vr::S_THETA, out.s.x);
-        v.set_r(vr::S_PSI, out.s.y);
-        v.set_r(vr::E_THETA, out.e.x);
-        v.set_r(vr::E_PSI, out.e.y);
-        v.set_r(vr::THETA_D, r.x.x);
-        v.set_r(vr::PSI_D, r.x.y);
-        v.set_b(vr::SATURATED, out.saturated);
-        if ctx.initializing {
-            write_estimates(v, &est);
-        }
         for (r, x) in DER_W_HAT
             .iter()
             .zip(dw.iter())
@@ -469,7 +488,6 @@ impl FmuModel for Controller {
         if let Some(z) = z {
             self.z = z;
         }
-        self.last = out;
         Ok(())
     }
 

@@ -249,6 +249,23 @@ fn benches(c: &mut Criterion) {
                 })
             },
         );
+        c.bench_function(
+            "interfaces: FMI 2 ME plant GetDerivatives alone (no recalculation)",
+            |b| {
+                b.iter(|| {
+                    assert_eq!(gd2(m2, dx.as_mut_ptr(), 4), 0);
+                    black_box(dx);
+                })
+            },
+        );
+        c.bench_function(
+            "interfaces: FMI 2 ME plant SetContinuousStates alone",
+            |b| {
+                b.iter(|| {
+                    assert_eq!(sx2(m2, black_box(x.as_ptr()), 4), 0);
+                })
+            },
+        );
         let instm3: Symbol<InstMe3> = sym(&lib, "fmi3InstantiateModelExchange");
         let m3 = instm3(
             c"m3".as_ptr(),

@@ -67,6 +67,8 @@ pub struct Core<M: FmuModel> {
     pub dirty: bool,
     /// A parameter was set since the model last refreshed what it derives from parameters.
     pub params_dirty: bool,
+    /// The lazy variables are stale (recomputed on the next read of one of them).
+    pub derived_dirty: bool,
 }
 
 impl<M: FmuModel> Core<M> {
@@ -81,6 +83,7 @@ impl<M: FmuModel> Core<M> {
             model: M::new(),
             dirty: true,
             params_dirty: true,
+            derived_dirty: true,
         }
     }
 }
@@ -304,7 +307,41 @@ impl<M: FmuModel> Instance<M> {
         self.flush();
         r.map_err(Fail::failed)?;
         self.core.dirty = false;
+        self.core.derived_dirty = true;
         Ok(())
+    }
+
+    /// The lazy variables for the current values (after `prepare_get`).
+    fn calculate_derived(&mut self) -> Res {
+        if !self.core.derived_dirty || self.core.dirty {
+            return Ok(());
+        }
+        let ctx = self.ctx();
+        let c = &mut self.core;
+        c.model
+            .calculate_derived(&mut c.values, ctx)
+            .map_err(Fail::failed)?;
+        self.core.derived_dirty = false;
+        Ok(())
+    }
+
+    /// `prepare_get`, and the lazy variables too.
+    fn prepare_derived(&mut self) -> Res {
+        self.prepare_get()?;
+        if self.core.derived_dirty && self.calculates_in(self.core.state) {
+            self.calculate_derived()?;
+        }
+        Ok(())
+    }
+
+    fn calculates_in(&self, s: State) -> bool {
+        matches!(
+            s,
+            State::InitializationMode
+                | State::StepComplete
+                | State::EventMode
+                | State::ContinuousTimeMode
+        )
     }
 
     pub fn exit_initialization(&mut self) -> Res {
@@ -405,7 +442,10 @@ impl<M: FmuModel> Instance<M> {
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
         self.prepare_get()?;
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            Self::var(*vr, VarType::Real)?;
+            let v = Self::var(*vr, VarType::Real)?;
+            if v.lazy && self.core.derived_dirty {
+                self.prepare_derived()?;
+            }
             *o = self.core.values.r(*vr);
         }
         Ok(())
@@ -581,22 +621,17 @@ impl<M: FmuModel> Instance<M> {
 
     pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
         Self::check_count("derivatives", dx.len(), M::DERIVATIVES.len())?;
-        self.prepare_get()?;
+        self.prepare_derived()?;
+        // `calculate` never stores a non-finite value (it fails instead), so the copy is all.
         for (vr, o) in M::DERIVATIVES.iter().zip(dx.iter_mut()) {
             *o = self.core.values.r(*vr);
-        }
-        if let Some(i) = dx.iter().position(|v| !v.is_finite()) {
-            return Err(Fail::failed(format!(
-                "derivative {i} is not finite at t = {}",
-                self.core.time
-            )));
         }
         Ok(())
     }
 
     pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
         Self::check_count("event indicators", z.len(), M::EVENT_INDICATORS)?;
-        self.prepare_get()?;
+        self.prepare_derived()?;
         self.core.model.event_indicators(z);
         Ok(())
     }
@@ -696,21 +731,34 @@ impl<M: FmuModel> Instance<M> {
 
     // ---- FMI 3.0 values ----------------------------------------------------------------------
 
-    /// The FMI 3.0 variable behind `vr` if it has type `want`.
-    fn var3(vr: u32, want: VarType3) -> Res<&'static Var3> {
+    /// The FMI 3.0 variable behind `vr` if it has type `want`: its first slot and length.
+    #[inline]
+    fn var3(vr: u32, want: VarType3) -> Res<Var3> {
+        match M::VARIABLES.get(vr as usize) {
+            Some(v) if v.len3 > 0 && v.ty3 == want => Ok(Var3 {
+                name: v.name,
+                vr,
+                len: v.len3,
+                ty: want,
+            }),
+            _ => Err(Self::bad_reference3(vr, want)),
+        }
+    }
+
+    #[cold]
+    fn bad_reference3(vr: u32, want: VarType3) -> Fail {
         match M::VARIABLES3.binary_search_by_key(&vr, |v| v.vr) {
             Ok(i) => match M::VARIABLES3.get(i) {
-                Some(v) if v.ty == want => Ok(v),
-                Some(v) => Err(Fail::refuse(format!(
+                Some(v) => Fail::refuse(format!(
                     "value reference {vr} ({}) is a {:?}, not a {want:?}",
                     v.name, v.ty
-                ))),
-                None => Err(Fail::refuse(format!("unknown value reference {vr}"))),
+                )),
+                None => Fail::refuse(format!("unknown value reference {vr}")),
             },
-            Err(_) if vr == M::TIME_VR3 => Err(Fail::refuse(format!(
+            Err(_) if vr == M::TIME_VR3 => Fail::refuse(format!(
                 "value reference {vr} is the independent variable time: it is read with the state of the instance (fmi3GetFloat64 of it) and set only through fmi3SetTime or a step"
-            ))),
-            Err(_) => Err(Fail::refuse(format!("unknown value reference {vr}"))),
+            )),
+            Err(_) => Fail::refuse(format!("unknown value reference {vr}")),
         }
     }
 
@@ -760,13 +808,29 @@ impl<M: FmuModel> Instance<M> {
             }
             return Ok(());
         }
+        if vrs.len() == out.len() && Self::all_scalar(vrs, VarType3::Float64)? {
+            return self.get_real(vrs, out);
+        }
         let slots = Self::slots3(vrs, VarType3::Float64, out.len())?;
         self.get_real(&slots, out)
     }
 
     pub fn set_float64(&mut self, vrs: &[u32], vals: &[f64]) -> Res {
+        // Scalars only (the common case): their slots are their value references.
+        if vrs.len() == vals.len() && Self::all_scalar(vrs, VarType3::Float64)? {
+            return self.set_real(vrs, vals);
+        }
         let slots = Self::slots3(vrs, VarType3::Float64, vals.len())?;
         self.set_real(&slots, vals)
+    }
+
+    /// Whether every reference is a scalar of type `want` (errors for unknown or mistyped ones).
+    fn all_scalar(vrs: &[u32], want: VarType3) -> Res<bool> {
+        let mut all = true;
+        for vr in vrs {
+            all &= Self::var3(*vr, want)?.len == 1;
+        }
+        Ok(all)
     }
 
     pub fn get_int32(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {

@@ -106,6 +106,12 @@ pub trait FmuModel: Clone + Serialize + DeserializeOwned + 'static {
     /// derived from them: hosts evaluate at points they later reject.
     fn calculate(&mut self, values: &mut Values, ctx: Ctx, log: &mut Log) -> Result<(), String>;
 
+    /// The variables marked `lazy` (state derivatives, event indicators, and what they need),
+    /// computed only when read: after `calculate` ran for the same values.
+    fn calculate_derived(&mut self, _values: &mut Values, _ctx: Ctx) -> Result<(), String> {
+        Ok(())
+    }
+
     // ---- Model Exchange ---------------------------------------------------------------------
 
     /// Value references of the continuous states, in the order of the state vector.

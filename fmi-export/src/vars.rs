@@ -46,6 +46,13 @@ pub struct VarInfo {
     pub settable_in: u32,
     /// The declared nominal (1 when absent): Model Exchange hosts scale tolerances by it.
     pub nominal: f64,
+    /// FMI 3.0: the number of slots of the FMI 3.0 variable whose value reference this is (1 for
+    /// a scalar, the element count for an array), 0 for the other elements of an array.
+    pub len3: u32,
+    pub ty3: VarType3,
+    /// Computed on demand by [`crate::FmuModel::calculate_derived`] (state derivatives and event
+    /// indicators), so that a co-simulation step does not pay for them.
+    pub lazy: bool,
 }
 
 /// Where fmi2SetXXX may write a variable (FMI 2.0 sections 3.2.3 and 4.2.4): inputs in

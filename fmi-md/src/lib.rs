@@ -307,7 +307,7 @@ pub fn build_script(model_identifier: &str) {
         .and_then(|src| {
             let md = parse(&src)?;
             let f3 = fmi3::generate(&src, &md)?;
-            Ok(rust_table(&md)? + &fmi3_table(&f3)?)
+            Ok(rust_table(&md, &f3)? + &fmi3_table(&f3)?)
         });
     let out = std::path::Path::new(&std::env::var("OUT_DIR").unwrap_or_default())
         .join("model_description.rs");
@@ -345,7 +345,7 @@ pub fn start_f64(v: &Variable) -> Result<Option<f64>, String> {
 
 /// Rust source of the variable table that `fmi-export` consumes (written by the FMU crates'
 /// build scripts into OUT_DIR).
-pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
+pub fn rust_table(md: &ModelDescription, f3: &fmi3::Fmi3) -> Result<String, String> {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -395,13 +395,27 @@ pub fn rust_table(md: &ModelDescription) -> Result<String, String> {
         let start = start_f64(v)?;
         let _ = writeln!(
             s,
-            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {} }},",
+            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {}, len3: {}, ty3: fmi_export::VarType3::{}, lazy: {} }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
             rust_f64(v.min.unwrap_or(f64::NEG_INFINITY)),
             rust_f64(v.max.unwrap_or(f64::INFINITY)),
             rust_f64(v.nominal.unwrap_or(1.0)),
+            f3.variables
+                .iter()
+                .find(|x| x.vr == v.vr)
+                .map_or(0, |x| x.len),
+            match v.kind {
+                Kind::Real => "Float64",
+                Kind::Integer => "Int32",
+                Kind::Enumeration => "Enumeration",
+                Kind::Boolean => "Boolean",
+            },
+            // Computed on demand: the state derivatives that are not states themselves, and the
+            // event indicators (FmuModel::calculate_derived).
+            (v.derivative.is_some() && !md.states.contains(&v.vr))
+                || v.description.starts_with("Event indicator "),
         );
     }
     let _ = writeln!(s, "];");
@@ -622,7 +636,15 @@ mod tests {
                         || v.name.starts_with("Gamma")),
                 "{id}: every physical Real has a unit"
             );
-            rust_table(&md).unwrap();
+            rust_table(
+                &md,
+                &fmi3::generate(
+                    &std::fs::read_to_string(format!("{DIR}/{id}.xml")).unwrap(),
+                    &md,
+                )
+                .unwrap(),
+            )
+            .unwrap();
         }
     }
 

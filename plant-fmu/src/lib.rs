@@ -163,15 +163,27 @@ impl FmuModel for Plant {
     const EVENT_INDICATORS: usize = md::EVENT_INDICATORS;
 
     fn calculate(&mut self, v: &mut Values, ctx: Ctx, _log: &mut Log) -> Result<(), String> {
-        // In initialization mode parameters may still change: read them, not the cache.
-        let (coef, v_max, dist) = if ctx.initializing {
+        let v_max = if ctx.initializing {
             write_state(v, &initial_state(v));
-            (Coefficients::of(&params(v)), v.r(vr::V_MAX), disturbance(v))
+            v.r(vr::V_MAX)
         } else {
-            (self.coef, self.v_max, self.dist)
+            self.v_max
         };
         let u = applied_voltages(v, v_max);
+        v.set_r(vr::VP_APPLIED, u.x);
+        v.set_r(vr::VY_APPLIED, u.y);
+        Ok(())
+    }
+
+    fn calculate_derived(&mut self, v: &mut Values, ctx: Ctx) -> Result<(), String> {
+        // In initialization mode parameters may still change: read them, not the cache.
+        let (coef, dist) = if ctx.initializing {
+            (Coefficients::of(&params(v)), disturbance(v))
+        } else {
+            (self.coef, self.dist)
+        };
         let s = state(v);
+        let u = Vec2::new(v.r(vr::VP_APPLIED), v.r(vr::VY_APPLIED));
         let d = Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)) + dist.at(ctx.time);
         let a = coef.acceleration(&s.x, &s.dx, &u, &d);
         if !a.iter().all(|x| x.is_finite()) {
@@ -180,8 +192,6 @@ impl FmuModel for Plant {
                 ctx.time
             ));
         }
-        v.set_r(vr::VP_APPLIED, u.x);
-        v.set_r(vr::VY_APPLIED, u.y);
         v.set_r(vr::DDTHETA, a.x);
         v.set_r(vr::DDPSI, a.y);
         Ok(())
