@@ -7,7 +7,8 @@
     unsafe_code,
     clippy::unwrap_used,
     clippy::expect_used,
-    clippy::missing_safety_doc
+    clippy::missing_safety_doc,
+    clippy::indexing_slicing
 )]
 
 use criterion::{Criterion, criterion_group, criterion_main};
