@@ -458,6 +458,13 @@ impl FmuModel for Controller {
         if me && !finite {
             return Err(format!("the adaptation rates are not finite at t = {t}"));
         }
+        if let Some(z) = &z
+            && !z.iter().all(|x| x.is_finite())
+        {
+            return Err(format!(
+                "an event indicator is not finite at t = {t} (estimates too large: det(g_hat) overflows)"
+            ));
+        }
         // In Co-Simulation the step refuses such an update (refused_updates); the rates shown
         // are then 0, because a value table never holds a non-finite number.
         let (dw, dg) = if finite {

@@ -2,7 +2,9 @@
 //! one FMU (shared by the plant and controller crates' tests via `#[path]`).
 //!
 //! Invariants: no call panics (that would surface as fmi2Fatal), every status is one of OK,
-//! Warning, Discard, Error, and every value read with status OK is finite. The default run is
+//! Warning, Discard, Error, and every value read with status OK is finite (variables, state
+//! derivatives, event indicators). A third of the sequences run a Model Exchange instance, with
+//! the Model Exchange calls among the random ones (the other sequences get them refused). The default run is
 //! short (`cargo xtask test`); a long run: `PROPTEST_CASES=20000 cargo test --release -p
 //! plant-fmu --test fuzz_calls` (same for controller-fmu). Failures are shrunk and saved to
 //! `proptest-regressions/`, which is the corpus replayed first on every run.
@@ -43,6 +45,17 @@ pub struct Api {
     pub deserialize: unsafe extern "C" fn(Comp, *const c_char, usize, *mut *mut c_void) -> Status,
     pub debug_logging: unsafe extern "C" fn(Comp, c_int, usize, *const *const c_char) -> Status,
     pub real_status: unsafe extern "C" fn(Comp, c_int, *mut f64) -> Status,
+    pub n_states: usize,
+    pub n_indicators: usize,
+    pub set_time: unsafe extern "C" fn(Comp, f64) -> Status,
+    pub set_states: unsafe extern "C" fn(Comp, *const f64, usize) -> Status,
+    pub get_states: unsafe extern "C" fn(Comp, *mut f64, usize) -> Status,
+    pub get_derivatives: unsafe extern "C" fn(Comp, *mut f64, usize) -> Status,
+    pub get_indicators: unsafe extern "C" fn(Comp, *mut f64, usize) -> Status,
+    pub new_discrete_states:
+        unsafe extern "C" fn(Comp, *mut fmi_export::fmi2::types::EventInfo) -> Status,
+    pub enter_event_mode: unsafe extern "C" fn(Comp) -> Status,
+    pub enter_continuous_time_mode: unsafe extern "C" fn(Comp) -> Status,
 }
 
 pub use fmi_export::fmi2::types::{CallbackFunctions as Callbacks, Status};
@@ -80,6 +93,14 @@ pub enum Op {
     RoundTrip(usize, usize, u8),
     Garbage(Vec<u8>),
     Logging(bool, u8),
+    SetTime(f64),
+    /// Scale the current states by a factor and add an offset to one of them.
+    SetStates(f64, usize, f64),
+    GetDerivatives,
+    GetIndicators,
+    NewDiscreteStates,
+    EnterEventMode,
+    EnterContinuousTimeMode,
 }
 
 fn special_f64() -> impl Strategy<Value = f64> {
@@ -115,6 +136,14 @@ pub fn op(n_vars: u32) -> impl Strategy<Value = Op> {
         3 => (0..4usize, 0..64usize, prop_oneof![2 => Just(0u8), 1 => any::<u8>()]).prop_map(|(a, b, c)| Op::RoundTrip(a, b, c)),
         1 => proptest::collection::vec(any::<u8>(), 0..80).prop_map(Op::Garbage),
         1 => (any::<bool>(), 0..7u8).prop_map(|(a, b)| Op::Logging(a, b)),
+        2 => prop_oneof![8 => 0.0..2.0f64, 1 => Just(f64::NAN), 1 => Just(-1.0)].prop_map(Op::SetTime),
+        3 => (prop_oneof![8 => 0.5..1.5f64, 1 => Just(0.0), 1 => Just(1e200)], 0..20usize, special_f64())
+            .prop_map(|(a, b, c)| Op::SetStates(a, b, c)),
+        4 => Just(Op::GetDerivatives),
+        2 => Just(Op::GetIndicators),
+        2 => Just(Op::NewDiscreteStates),
+        1 => Just(Op::EnterEventMode),
+        2 => Just(Op::EnterContinuousTimeMode),
     ]
 }
 
@@ -131,6 +160,8 @@ pub struct Reached {
     pub steps: usize,
     pub restores: usize,
     pub refused: usize,
+    /// Model Exchange right-hand sides evaluated with status OK.
+    pub derivatives: usize,
 }
 
 /// Run one sequence; returns a description of the first broken invariant.
@@ -159,13 +190,15 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
         component_environment: std::ptr::null_mut(),
     };
     let guid = std::ffi::CString::new(api.guid).map_err(|e| e.to_string())?;
+    // Every third sequence (by length) runs a Model Exchange instance.
+    let me = ops.len().is_multiple_of(3) && api.n_states > 0;
     // SAFETY of everything below: the FMU's own exported functions, called with valid pointers
     // (or deliberately NULL ones the API must refuse).
     #[allow(unsafe_code)]
     unsafe {
         let c = (api.instantiate)(
             c"fuzz".as_ptr(),
-            1,
+            if me { 0 } else { 1 },
             guid.as_ptr(),
             std::ptr::null(),
             &cb,
@@ -177,11 +210,24 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
         }
         let mut t = 0.0;
         let mut states: Vec<*mut c_void> = Vec::new();
-        if ops.len().is_multiple_of(2) {
-            // Half the sequences start from StepComplete, so stepping paths get exercised.
+        if me || ops.len().is_multiple_of(2) {
+            // Half the co-simulation sequences start from StepComplete, so stepping paths get
+            // exercised; the Model Exchange ones start in Continuous-Time Mode.
             (api.setup)(c, 0, 0.0, 0.0, 0, 0.0);
             (api.enter)(c);
             (api.exit)(c);
+            if me {
+                let mut info = fmi_export::fmi2::types::EventInfo {
+                    new_discrete_states_needed: 0,
+                    terminate_simulation: 0,
+                    nominals_of_continuous_states_changed: 0,
+                    values_of_continuous_states_changed: 0,
+                    next_event_time_defined: 0,
+                    next_event_time: 0.0,
+                };
+                (api.new_discrete_states)(c, &mut info);
+                (api.enter_continuous_time_mode)(c);
+            }
         }
         let cats = [
             c"logEvents",
@@ -304,6 +350,56 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
                     let p = cats.get(*i as usize).map_or(c"x".as_ptr(), |s| s.as_ptr());
                     (api.debug_logging)(c, *on as c_int, 1, &p)
                 }
+                Op::SetTime(x) => (api.set_time)(c, *x),
+                Op::SetStates(scale, i, add) => {
+                    let mut x = vec![0.0; api.n_states];
+                    (api.get_states)(c, x.as_mut_ptr(), x.len());
+                    for v in x.iter_mut() {
+                        *v *= scale;
+                    }
+                    let n = x.len();
+                    if let Some(v) = x.get_mut(*i % n.max(1)) {
+                        *v += add;
+                    }
+                    (api.set_states)(c, x.as_ptr(), x.len())
+                }
+                Op::GetDerivatives => {
+                    let mut dx = vec![0.0; api.n_states];
+                    let st = (api.get_derivatives)(c, dx.as_mut_ptr(), dx.len());
+                    if st == Status::Ok && !dx.iter().all(|v| v.is_finite()) {
+                        return Err(format!("op {k}: GetDerivatives returned {dx:?} with OK"));
+                    }
+                    reached.derivatives += usize::from(st == Status::Ok);
+                    st
+                }
+                Op::GetIndicators => {
+                    let mut z = vec![0.0; api.n_indicators];
+                    let st = (api.get_indicators)(c, z.as_mut_ptr(), z.len());
+                    if st == Status::Ok && !z.iter().all(|v| v.is_finite()) {
+                        return Err(format!("op {k}: GetEventIndicators returned {z:?} with OK"));
+                    }
+                    st
+                }
+                Op::NewDiscreteStates => {
+                    let mut info = fmi_export::fmi2::types::EventInfo {
+                        new_discrete_states_needed: 0,
+                        terminate_simulation: 0,
+                        nominals_of_continuous_states_changed: 0,
+                        values_of_continuous_states_changed: 0,
+                        next_event_time_defined: 0,
+                        next_event_time: 0.0,
+                    };
+                    let st = (api.new_discrete_states)(c, &mut info);
+                    if st == Status::Ok
+                        && info.next_event_time_defined != 0
+                        && !info.next_event_time.is_finite()
+                    {
+                        return Err(format!("op {k}: a non-finite next event time"));
+                    }
+                    st
+                }
+                Op::EnterEventMode => (api.enter_event_mode)(c),
+                Op::EnterContinuousTimeMode => (api.enter_continuous_time_mode)(c),
             };
             reached.refused += usize::from(st == Status::Error);
             if std::env::var_os("FUZZ_DEBUG").is_some() && st == Status::Error {
@@ -332,6 +428,7 @@ pub fn coverage(api: &Api, n_vars: u32) -> Reached {
             total.steps += r.steps;
             total.restores += r.restores;
             total.refused += r.refused;
+            total.derivatives += r.derivatives;
         }
     }
     total
@@ -368,6 +465,16 @@ macro_rules! fuzz_tests {
                 deserialize: x::fmi2DeSerializeFMUstate,
                 debug_logging: x::fmi2SetDebugLogging,
                 real_status: x::fmi2GetRealStatus,
+                n_states: $krate::md::STATES.len(),
+                n_indicators: $krate::md::EVENT_INDICATORS,
+                set_time: x::fmi2SetTime,
+                set_states: x::fmi2SetContinuousStates,
+                get_states: x::fmi2GetContinuousStates,
+                get_derivatives: x::fmi2GetDerivatives,
+                get_indicators: x::fmi2GetEventIndicators,
+                new_discrete_states: x::fmi2NewDiscreteStates,
+                enter_event_mode: x::fmi2EnterEventMode,
+                enter_continuous_time_mode: x::fmi2EnterContinuousTimeMode,
             }
         }
 
@@ -383,7 +490,8 @@ macro_rules! fuzz_tests {
         #[test]
         fn the_fuzzer_reaches_stepping_restoring_and_refusals() {
             let r = coverage(&api(), $krate::md::VARIABLES.len() as u32);
-            assert!(r.steps > 500 && r.restores > 20 && r.refused > 1000, "{r:?}");
+            // A third of the sequences are Model Exchange ones, which evaluate derivatives instead.
+            assert!(r.steps > 300 && r.restores > 20 && r.refused > 1000 && r.derivatives > 100, "{r:?}");
         }
     };
 }
