@@ -901,12 +901,22 @@ impl<M: FmuModel> Instance<M> {
         seed: &[f64],
         out: &mut [f64],
     ) -> Res {
+        if let Some(x) = seed.iter().find(|x| !x.is_finite()) {
+            return Err(Fail::refuse(format!(
+                "seed contains {x}: not a finite number"
+            )));
+        }
         // Column k of the Jacobian block is the directional derivative along known k; the
         // adjoint product is its dot product with the seed.
         let mut col = vec![0.0; unknowns.len()];
         for (k, o) in knowns.iter().zip(out.iter_mut()) {
             self.directional_derivative(unknowns, std::slice::from_ref(k), &[1.0], &mut col)?;
             *o = col.iter().zip(seed).map(|(j, s)| j * s).sum();
+            if !o.is_finite() {
+                return Err(Fail::refuse(format!(
+                    "the adjoint product for value reference {k} is not finite (seed too large)"
+                )));
+            }
         }
         Ok(())
     }

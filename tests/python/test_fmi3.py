@@ -479,3 +479,79 @@ def test_a_c_host_compiled_against_the_standard_header(fmu: Fmu3, tmp_path: Path
     last, y = map(float, line1.split())
     assert math.isclose(last, 0.1, rel_tol=1e-12) and math.isfinite(y)
     assert int(line2) == fmu.n_states()
+
+
+def run3(fmu: Fmu3, i: Instance3, k0: int, k1: int) -> list[float]:
+    """An FMI 3.0 co-simulation run with time-dependent inputs: the recorded outputs."""
+    inp = [v.valueReference for v in fmu.md.modelVariables if v.causality == "input"][:2]
+    outs = [v.valueReference for v in fmu.md.modelVariables if v.causality == "output"]
+    rec: list[float] = []
+    for k in range(k0, k1):
+        assert i.set_f64(inp, [0.3 + 0.1 * ((k * 7919) % 13) / 13, 3.0 - 0.05 * (k % 17)]) == OK
+        st, y = i.get_f64(outs, len(outs))
+        assert st == OK
+        rec += y
+        assert i.do_step(k * 1e-3, 1e-3) == OK, i.log[-2:]
+    return rec
+
+
+def rss_kib() -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    return 0
+
+
+def test_fmi3_cycles_do_not_grow_memory_and_reset_reruns_identically(fmu: Fmu3) -> None:
+    def cycle() -> list[float]:
+        i = bring_to(fmu, STEP, make_error(fmu, False), me=False)
+        rec = run3(fmu, i, 0, 50)
+        s = C.c_void_p()
+        assert fmu.lib.fmi3GetFMUState(i.c, C.byref(s)) == OK
+        m = bring_to(fmu, CONT, make_error(fmu, True), me=True)
+        m.free()
+        i.free()
+        return rec
+
+    first = cycle()
+    for _ in range(50):
+        cycle()
+    before = rss_kib()
+    for _ in range(300):
+        assert cycle() == first
+    assert rss_kib() - before < 2048, "RSS grew by more than 2 MiB over 300 cycles"
+    i = bring_to(fmu, STEP, make_error(fmu, False), me=False)
+    a = run3(fmu, i, 0, 100)
+    assert fmu.lib.fmi3Reset(i.c) == OK
+    assert fmu.lib.fmi3EnterInitializationMode(i.c, 0, 0.0, 0.0, 1, 10.0) == OK
+    assert fmu.lib.fmi3ExitInitializationMode(i.c) == OK
+    assert run3(fmu, i, 0, 100) == a
+    i.free()
+
+
+def test_fmi3_parallel_instances_match_sequential_runs(fmu: Fmu3) -> None:
+    import threading
+
+    sequential = run3(fmu, bring_to(fmu, STEP, make_error(fmu, False), me=False), 0, 1000)
+    instances = [bring_to(fmu, STEP, make_error(fmu, False), me=False) for _ in range(6)]
+    for inst in instances:
+        assert fmu.lib.fmi3SetDebugLogging(inst.c, 1, 0, None) == OK
+    results: dict[int, list[float]] = {}
+    errors: list[BaseException] = []
+
+    def work(k: int) -> None:
+        try:
+            results[k] = run3(fmu, instances[k], 0, 1000)
+        except BaseException as e:  # noqa: BLE001 (reported by the main thread)
+            errors.append(e)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors and all(not t.is_alive() for t in threads)
+    assert all(results[k] == sequential for k in range(6))
+    for inst in instances:
+        assert sum(1 for _, cat, _ in inst.log if cat == "logFmiCalls") >= 3000
+        inst.free()

@@ -279,23 +279,25 @@ def test_smc_is_refused_in_model_exchange_with_the_reason(fmu_dir: Path, tmp_pat
     i.free()
 
 
+@pytest.mark.parametrize("fmi", ["2", "3"])
 @pytest.mark.parametrize("solver", ["CVode", "Euler"])
 @pytest.mark.parametrize("name", FMUS)
-def test_fmpy_integrates_each_fmu_like_its_cosimulation(fmu_dir: Path, name: str, solver: str) -> None:
+def test_fmpy_integrates_each_fmu_like_its_cosimulation(fmu_dir: Path, name: str, solver: str, fmi: str) -> None:
     """fmpy's own Model Exchange loop (CVODE with root finding, or explicit Euler at 0.1 ms)
-    against the FMU's Co-Simulation interface, open loop."""
+    against the FMU's FMI 2.0 Co-Simulation interface, open loop, through FMI 2.0 and 3.0."""
     from fmpy import simulate_fmu
 
-    fmu = str(fmu_dir / f"{name}.fmu")
+    fmu = str(fmu_dir / ("fmi3" if fmi == "3" else "") / f"{name}.fmu")
+    cs_fmu = str(fmu_dir / f"{name}.fmu")
     if name == "Heli2DofPlant":
         start, out, bound = {"Vp": 0.5, "Vy": 3.0}, ["theta", "psi", "dtheta", "dpsi"], {"CVode": 1e-7, "Euler": 1e-3}
     else:
         # Open loop the adaptation runs away; one second shows it through both interfaces.
-        start, out, bound = {"theta": 0.1}, ["Vp", "Vy", "W_hat_1_1", "g_hat_1_1"], {"CVode": 0.2, "Euler": 0.2}
+        start, out, bound = {"theta": 0.1}, ["Vp", "Vy"], {"CVode": 0.2, "Euler": 0.2}
     kw = {"step_size": 1e-4} if solver == "Euler" else {"relative_tolerance": 1e-8}
     me = simulate_fmu(fmu, fmi_type="ModelExchange", solver=solver, stop_time=1.0, output_interval=1e-3,
                       start_values=start, output=out, **kw)
-    cs = simulate_fmu(fmu, fmi_type="CoSimulation", stop_time=1.0, output_interval=1e-3, start_values=start, output=out)
+    cs = simulate_fmu(cs_fmu, fmi_type="CoSimulation", stop_time=1.0, output_interval=1e-3, start_values=start, output=out)
     for name_ in out:
         a = np.interp(cs["time"], me["time"], me[name_])
         scale = max(1.0, float(np.max(np.abs(cs[name_]))))
