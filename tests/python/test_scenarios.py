@@ -119,11 +119,11 @@ def test_user_scenario_file_adds_a_scenario(tmp_path: Path, fmu_dir: Path) -> No
 
 def test_failing_fmu_call_gives_a_clear_error_and_no_partial_results(tmp_path: Path, fmu_dir: Path) -> None:
     """A value inside every declared range that the FMUs cannot compute with (a yaw rate whose
-    square overflows): the plant refuses a non-finite acceleration when initialization ends."""
+    square overflows): the controller refuses to output a non-finite voltage at t = 0."""
     (tmp_path / "keep.txt").write_text("earlier results")
     r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1,S2", "--no-variants", "--set", "plant.dpsi0=1e200")
     assert r.returncode == 1
-    assert "Heli2DofPlant" in r.stderr and "fmi2ExitInitializationMode" in r.stderr and "non-finite acceleration" in r.stderr
+    assert "Heli2DofController" in r.stderr and "fmi2GetReal" in r.stderr and "no finite control output" in r.stderr
     assert "No results were written" in r.stderr and "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
 
