@@ -14,7 +14,7 @@ use heli::control::{
 };
 use heli::plant::PlantParams;
 use heli::reference::{RefKind, RefSample, Reference};
-use heli::{Vec2, Vec5};
+use heli::{Vec2, Vec5, at};
 use serde::{Deserialize, Serialize};
 
 pub mod md {
@@ -134,15 +134,6 @@ const UNKNOWNS: [u32; 22] = [
     DER_G_HAT[2],
     DER_G_HAT[3],
 ];
-
-/// An entry of a small matrix (0 outside it).
-fn at<const R: usize, const C: usize>(
-    m: &heli::nalgebra::SMatrix<f64, R, C>,
-    i: usize,
-    k: usize,
-) -> f64 {
-    m.get((i, k)).copied().unwrap_or(0.0)
-}
 
 fn read_estimates(v: &Values) -> Estimates {
     let mut est = Estimates {

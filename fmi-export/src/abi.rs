@@ -172,3 +172,119 @@ pub unsafe fn free<M: FmuModel>(c: *mut c_void) {
         let _ = catch_unwind(AssertUnwindSafe(move || drop(boxed)));
     }
 }
+
+// ---- FMU state, the same in both standards ------------------------------------------------
+
+/// `fmi2GetFMUstate` / `fmi3GetFMUState`.
+///
+/// # Safety
+/// As [`instance`]; `s` is NULL or valid for reads and writes of a pointer.
+pub unsafe fn get_fmu_state<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    s: *mut *mut c_void,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Err(Fail::refuse("the FMU state pointer is NULL"));
+            }
+            let h = i.get_fmu_state(*s as usize)?;
+            *s = h as *mut c_void;
+            Ok(())
+        })
+    }
+}
+
+/// # Safety
+/// As [`instance`].
+pub unsafe fn set_fmu_state<M: FmuModel>(c: *mut c_void, fname: &str, s: *mut c_void) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            i.set_fmu_state(s as usize)
+        })
+    }
+}
+
+/// # Safety
+/// As [`get_fmu_state`].
+pub unsafe fn free_fmu_state<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    s: *mut *mut c_void,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Ok(());
+            }
+            i.free_fmu_state(*s as usize)?;
+            *s = std::ptr::null_mut();
+            Ok(())
+        })
+    }
+}
+
+/// # Safety
+/// As [`instance`]; `size` is NULL or writable.
+pub unsafe fn serialized_size<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    s: *mut c_void,
+    size: *mut usize,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            let n = i.serialize_fmu_state(s as usize)?.len();
+            put(size, n, "size")
+        })
+    }
+}
+
+/// # Safety
+/// As [`instance`]; `buf` holds `size` writable bytes.
+pub unsafe fn serialize<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    s: *mut c_void,
+    buf: *mut u8,
+    size: usize,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            let bytes = i.serialize_fmu_state(s as usize)?;
+            if size < bytes.len() {
+                return Err(Fail::refuse(format!(
+                    "buffer of {size} bytes is smaller than the state ({} bytes)",
+                    bytes.len()
+                )));
+            }
+            slice_mut(buf, bytes.len(), "serializedState")?.copy_from_slice(&bytes);
+            Ok(())
+        })
+    }
+}
+
+/// # Safety
+/// As [`get_fmu_state`]; `buf` holds `size` readable bytes.
+pub unsafe fn deserialize<M: FmuModel>(
+    c: *mut c_void,
+    fname: &str,
+    buf: *const u8,
+    size: usize,
+    s: *mut *mut c_void,
+) -> Status {
+    unsafe {
+        call::<M>(c, fname, None, crate::state::FMU_STATE, |i| {
+            if s.is_null() {
+                return Err(Fail::refuse("the FMU state pointer is NULL"));
+            }
+            if size == 0 {
+                return Err(Fail::refuse("serialized FMU state of 0 bytes"));
+            }
+            let h = i.deserialize_fmu_state(slice(buf, size, "serializedState")?, *s as usize)?;
+            *s = h as *mut c_void;
+            Ok(())
+        })
+    }
+}

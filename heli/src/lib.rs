@@ -24,3 +24,13 @@ pub type Vec5 = nalgebra::SVector<f64, 5>;
 pub type Mat2 = nalgebra::SMatrix<f64, 2, 2>;
 /// The parameter matrix `W` of eq. (5) and its estimate.
 pub type Mat5x2 = nalgebra::SMatrix<f64, 5, 2>;
+
+/// An entry of a small matrix, 0 outside it: for code that may not index (the FMU crates deny
+/// indexing that could panic inside a host process).
+pub fn at<const R: usize, const C: usize>(
+    m: &nalgebra::SMatrix<f64, R, C>,
+    i: usize,
+    k: usize,
+) -> f64 {
+    m.get((i, k)).copied().unwrap_or(0.0)
+}

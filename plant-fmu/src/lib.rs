@@ -4,9 +4,9 @@
 #![deny(unsafe_code)]
 
 use fmi_export::{Ctx, FmuModel, Jacobian, Log, Values};
-use heli::Vec2;
 use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
 use heli::plant::{Coefficients, PlantParams, saturate};
+use heli::{Vec2, at};
 use serde::{Deserialize, Serialize};
 
 pub mod md {
@@ -73,15 +73,6 @@ fn write_state(v: &mut Values, s: &PlantState) {
 
 fn applied_voltages(v: &Values, v_max: f64) -> Vec2 {
     saturate(&Vec2::new(v.r(vr::VP), v.r(vr::VY)), v_max).0
-}
-
-/// An entry of a small matrix (0 outside it: the index pairs below are constants in range).
-fn at<const R: usize, const C: usize>(
-    m: &heli::nalgebra::SMatrix<f64, R, C>,
-    i: usize,
-    k: usize,
-) -> f64 {
-    m.get((i, k)).copied().unwrap_or(0.0)
 }
 
 const UNKNOWNS: &[u32] = &[

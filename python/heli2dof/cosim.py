@@ -46,6 +46,16 @@ def configure_plant(plant: Any, spec: RunSpec) -> None:
     plant.set(spec.plant_values({k: plant.start_value(k) for k in spec.plant_scale}))
 
 
+REFERENCE_PARAMS = ["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"]
+
+
+def controller_params(ctrl: Any) -> dict[str, float]:
+    """The controller's reference settings and limit, as the run used them (for the metrics)."""
+    params = {name: float(v) for name, v in zip(REFERENCE_PARAMS, ctrl.get_real(ctrl.vrs(REFERENCE_PARAMS)))}
+    params["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
+    return params
+
+
 def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
     """The run through the FMUs' Co-Simulation interface of FMI `fmi` (2 or 3)."""
     t = time_grid(0.0, spec.stop_time, spec.step)
@@ -89,11 +99,7 @@ def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
                 h = float(t[k + 1] - t[k])
                 ctrl.do_step(float(t[k]), h)
                 plant.do_step(float(t[k]), h)
-        params = {name: float(v) for name, v in zip(
-            ["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"],
-            ctrl.get_real(ctrl.vrs(["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"])),
-        )}
-        params["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
+        params = controller_params(ctrl)
         log = plant.log + ctrl.log
 
     cols: dict[str, np.ndarray] = {"time": t}

@@ -19,7 +19,8 @@ from typing import Any, Callable
 import numpy as np
 
 from .config import RunSpec
-from .cosim import CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, RunResult, configure_plant, time_grid
+from .cosim import (CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, RunResult, configure_plant,
+                    controller_params, time_grid)
 from .fmu import FmuError, open_instance
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
@@ -224,11 +225,7 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver(), fmi: in
         while k < n:
             record(k, float(grid[k]), y)
             k += 1
-        params = {name: float(v) for name, v in zip(
-            ["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"],
-            ctrl.get_real(ctrl.vrs(["theta_target", "psi_target", "ref_start", "ref_duration", "V_max"])),
-        )}
-        params["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
+        params = controller_params(ctrl)
         log = plant.log + ctrl.log + [f"[memaster] FMI {fmi}, {solver.method} rtol {solver.rtol:g}: {loop.evaluations} right-hand sides, {n_events} events"]
 
     out: dict[str, np.ndarray] = {"time": grid}

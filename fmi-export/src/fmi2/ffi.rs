@@ -300,37 +300,15 @@ pub unsafe fn fmi2SetString<M: FmuModel>(
 }
 
 pub unsafe fn fmi2GetFMUstate<M: FmuModel>(c: fmi2Component, s: *mut fmi2FMUstate) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2GetFMUstate", state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Err(Fail::refuse("FMUstate is NULL"));
-            }
-            let h = i.get_fmu_state(*s as usize)?;
-            *s = h as fmi2FMUstate;
-            Ok(())
-        })
-    }
+    unsafe { abi::get_fmu_state::<M>(c, "fmi2GetFMUstate", s) }
 }
 
 pub unsafe fn fmi2SetFMUstate<M: FmuModel>(c: fmi2Component, s: fmi2FMUstate) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2SetFMUstate", state::FMU_STATE, |i| {
-            i.set_fmu_state(s as usize)
-        })
-    }
+    unsafe { abi::set_fmu_state::<M>(c, "fmi2SetFMUstate", s) }
 }
 
 pub unsafe fn fmi2FreeFMUstate<M: FmuModel>(c: fmi2Component, s: *mut fmi2FMUstate) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2FreeFMUstate", state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Ok(());
-            }
-            i.free_fmu_state(*s as usize)?;
-            *s = std::ptr::null_mut();
-            Ok(())
-        })
-    }
+    unsafe { abi::free_fmu_state::<M>(c, "fmi2FreeFMUstate", s) }
 }
 
 pub unsafe fn fmi2SerializedFMUstateSize<M: FmuModel>(
@@ -338,15 +316,7 @@ pub unsafe fn fmi2SerializedFMUstateSize<M: FmuModel>(
     s: fmi2FMUstate,
     size: *mut usize,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2SerializedFMUstateSize", state::FMU_STATE, |i| {
-            if size.is_null() {
-                return Err(Fail::refuse("size is NULL"));
-            }
-            *size = i.serialize_fmu_state(s as usize)?.len();
-            Ok(())
-        })
-    }
+    unsafe { abi::serialized_size::<M>(c, "fmi2SerializedFMUstateSize", s, size) }
 }
 
 pub unsafe fn fmi2SerializeFMUstate<M: FmuModel>(
@@ -355,20 +325,7 @@ pub unsafe fn fmi2SerializeFMUstate<M: FmuModel>(
     buf: *mut fmi2Byte,
     size: usize,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2SerializeFMUstate", state::FMU_STATE, |i| {
-            let bytes = i.serialize_fmu_state(s as usize)?;
-            if size < bytes.len() {
-                return Err(Fail::refuse(format!(
-                    "buffer of {size} bytes is smaller than the state ({} bytes)",
-                    bytes.len()
-                )));
-            }
-            let out = slice_mut(buf as *mut u8, bytes.len(), "serializedState")?;
-            out.copy_from_slice(&bytes);
-            Ok(())
-        })
-    }
+    unsafe { abi::serialize::<M>(c, "fmi2SerializeFMUstate", s, buf as *mut u8, size) }
 }
 
 pub unsafe fn fmi2DeSerializeFMUstate<M: FmuModel>(
@@ -377,20 +334,7 @@ pub unsafe fn fmi2DeSerializeFMUstate<M: FmuModel>(
     size: usize,
     s: *mut fmi2FMUstate,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi2DeSerializeFMUstate", state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Err(Fail::refuse("FMUstate is NULL"));
-            }
-            if size == 0 {
-                return Err(Fail::refuse("serialized FMU state of 0 bytes"));
-            }
-            let bytes = slice(buf as *const u8, size, "serializedState")?;
-            let h = i.deserialize_fmu_state(bytes, *s as usize)?;
-            *s = h as fmi2FMUstate;
-            Ok(())
-        })
-    }
+    unsafe { abi::deserialize::<M>(c, "fmi2DeSerializeFMUstate", buf as *const u8, size, s) }
 }
 
 pub unsafe fn fmi2GetDirectionalDerivative<M: FmuModel>(

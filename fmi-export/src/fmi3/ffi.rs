@@ -529,37 +529,15 @@ pub unsafe fn fmi3GetVariableDependencies<M: FmuModel>(
 // ---- FMU state -----------------------------------------------------------------------------
 
 pub unsafe fn fmi3GetFMUState<M: FmuModel>(c: fmi3Instance, s: *mut fmi3FMUState) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3GetFMUState", None, state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Err(Fail::refuse("FMUState is NULL"));
-            }
-            let h = i.get_fmu_state(*s as usize)?;
-            *s = h as fmi3FMUState;
-            Ok(())
-        })
-    }
+    unsafe { abi::get_fmu_state::<M>(c, "fmi3GetFMUState", s) }
 }
 
 pub unsafe fn fmi3SetFMUState<M: FmuModel>(c: fmi3Instance, s: fmi3FMUState) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3SetFMUState", None, state::FMU_STATE, |i| {
-            i.set_fmu_state(s as usize)
-        })
-    }
+    unsafe { abi::set_fmu_state::<M>(c, "fmi3SetFMUState", s) }
 }
 
 pub unsafe fn fmi3FreeFMUState<M: FmuModel>(c: fmi3Instance, s: *mut fmi3FMUState) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3FreeFMUState", None, state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Ok(());
-            }
-            i.free_fmu_state(*s as usize)?;
-            *s = std::ptr::null_mut();
-            Ok(())
-        })
-    }
+    unsafe { abi::free_fmu_state::<M>(c, "fmi3FreeFMUState", s) }
 }
 
 pub unsafe fn fmi3SerializedFMUStateSize<M: FmuModel>(
@@ -567,18 +545,7 @@ pub unsafe fn fmi3SerializedFMUStateSize<M: FmuModel>(
     s: fmi3FMUState,
     size: *mut usize,
 ) -> Status {
-    unsafe {
-        call::<M>(
-            c,
-            "fmi3SerializedFMUStateSize",
-            None,
-            state::FMU_STATE,
-            |i| {
-                let n = i.serialize_fmu_state(s as usize)?.len();
-                put(size, n, "size")
-            },
-        )
-    }
+    unsafe { abi::serialized_size::<M>(c, "fmi3SerializedFMUStateSize", s, size) }
 }
 
 pub unsafe fn fmi3SerializeFMUState<M: FmuModel>(
@@ -587,19 +554,7 @@ pub unsafe fn fmi3SerializeFMUState<M: FmuModel>(
     buf: *mut fmi3Byte,
     size: usize,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3SerializeFMUState", None, state::FMU_STATE, |i| {
-            let bytes = i.serialize_fmu_state(s as usize)?;
-            if size < bytes.len() {
-                return Err(Fail::refuse(format!(
-                    "buffer of {size} bytes is smaller than the state ({} bytes)",
-                    bytes.len()
-                )));
-            }
-            slice_mut(buf, bytes.len(), "serializedState")?.copy_from_slice(&bytes);
-            Ok(())
-        })
-    }
+    unsafe { abi::serialize::<M>(c, "fmi3SerializeFMUState", s, buf, size) }
 }
 
 pub unsafe fn fmi3DeserializeFMUState<M: FmuModel>(
@@ -608,19 +563,7 @@ pub unsafe fn fmi3DeserializeFMUState<M: FmuModel>(
     size: usize,
     s: *mut fmi3FMUState,
 ) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3DeserializeFMUState", None, state::FMU_STATE, |i| {
-            if s.is_null() {
-                return Err(Fail::refuse("FMUState is NULL"));
-            }
-            if size == 0 {
-                return Err(Fail::refuse("serialized FMU state of 0 bytes"));
-            }
-            let h = i.deserialize_fmu_state(slice(buf, size, "serializedState")?, *s as usize)?;
-            *s = h as fmi3FMUState;
-            Ok(())
-        })
-    }
+    unsafe { abi::deserialize::<M>(c, "fmi3DeserializeFMUState", buf, size, s) }
 }
 
 // ---- partial derivatives -------------------------------------------------------------------
