@@ -519,20 +519,57 @@ fn esc(s: &str) -> String {
 
 /// `documentation/index.html`: the model's equations (an HTML fragment kept beside the XML),
 /// the variable table with units and start values, capabilities and the default experiment.
-pub fn documentation_html(md: &ModelDescription, equations_html: &str) -> String {
+/// `fmi3`: the generated FMI 3.0 description for the FMI 3.0 package, whose page names its token
+/// and the arrays that stand for the `X_i_j` variables of the table.
+pub fn documentation_html(
+    md: &ModelDescription,
+    equations_html: &str,
+    fmi3: Option<&fmi3::Fmi3>,
+) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>GUID <code>{guid}</code>. FMI 2.0 {interfaces}, binaries for linux64.</p>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>{ident}. FMI {version} {interfaces}, binaries for {platform}.</p>\n",
         id = esc(&md.model_identifier),
         desc = esc(&md.description),
-        guid = esc(&md.guid),
+        ident = match fmi3 {
+            None => format!("GUID <code>{}</code>", esc(&md.guid)),
+            Some(f) => format!("instantiationToken <code>{}</code>", esc(&f.token)),
+        },
+        version = if fmi3.is_some() { "3.0" } else { "2.0" },
+        platform = if fmi3.is_some() {
+            "x86_64-linux"
+        } else {
+            "linux64"
+        },
         interfaces = if md.states.is_empty() {
             "Co-Simulation"
         } else {
             "Co-Simulation and Model Exchange"
         }
     );
+    if let Some(f) = fmi3 {
+        let arrays: Vec<String> = f
+            .variables
+            .iter()
+            .filter(|v| v.len > 1)
+            .map(|v| {
+                let dims: Vec<String> = v.dims.iter().map(u32::to_string).collect();
+                format!(
+                    "<code>{}</code> ({}, row-major)",
+                    esc(&v.name),
+                    dims.join("x")
+                )
+            })
+            .collect();
+        if !arrays.is_empty() {
+            let _ = writeln!(
+                h,
+                "<p>In FMI 3.0 the variables <code>X_i_j</code> below are the elements of the arrays {}; the independent variable is <code>time</code>.</p>",
+                arrays.join(", ")
+            );
+        }
+    }
     h.push_str("<h2>Equations</h2>\n");
     h.push_str(equations_html);
     h.push_str("\n<h2>Variables</h2>\n<table><tr><th>#</th><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>unit</th><th>start</th><th>min</th><th>max</th><th>description</th></tr>\n");

@@ -90,6 +90,10 @@ def test_fmi3_archive_layout(fmu_dir: Path) -> None:
                                   "terminalsAndIcons/terminalsAndIcons.xml"}
             assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in z.infolist())
             binary = z.read(f"binaries/x86_64-linux/{model}.so")
+            doc = z.read("documentation/index.html").decode()
+            token = read_model_description(str(fmu_dir / "fmi3" / f"{model}.fmu")).guid
+            assert f"instantiationToken <code>{token}</code>. FMI 3.0" in doc
+            assert ("<code>W_hat</code> (5x2, row-major)" in doc) == (model == "Heli2DofController")
         # The same binary as the FMI 2.0 FMU.
         with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z2:
             assert binary == z2.read(f"binaries/linux64/{model}.so")

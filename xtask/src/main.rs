@@ -389,7 +389,7 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
         (format!("binaries/linux64/{id}.so"), binary),
         (
             "documentation/index.html".to_owned(),
-            fmi_md::documentation_html(&md, &equations).into_bytes(),
+            fmi_md::documentation_html(&md, &equations, None).into_bytes(),
         ),
     ];
     let win = root().join(format!(
@@ -419,13 +419,11 @@ fn package_fmi3(id: &str, out_dir: &Path) -> Res<PathBuf> {
         std::fs::read(&terminals).map_err(|e| format!("{}: {e}", terminals.display()))?;
     let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
     let binary = std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))?;
+    let doc = fmi_md::documentation_html(&md, &equations, Some(&f3));
     let entries = vec![
         ("modelDescription.xml".to_owned(), f3.xml.into_bytes()),
         (format!("binaries/x86_64-linux/{id}.so"), binary),
-        (
-            "documentation/index.html".to_owned(),
-            fmi_md::documentation_html(&md, &equations).into_bytes(),
-        ),
+        ("documentation/index.html".to_owned(), doc.into_bytes()),
         (
             "terminalsAndIcons/terminalsAndIcons.xml".to_owned(),
             terminals,
