@@ -152,3 +152,23 @@ def estimates_figure(r: RunResult, path: Path) -> None:
         a.grid(True, alpha=0.3)
         a.legend(fontsize=7, ncol=2)
     _save(fig, ax, f"Parameter estimates, {r.spec.name}", path)
+
+
+def interfaces_figure(curves: dict[str, Any], step: float, path: Path) -> None:
+    """|x_ME - x_CS| over time per scenario, for the co-simulation at its step and at a quarter of
+    it: where the curves drop by the step ratio, the hold of the voltage is the difference."""
+    scen = sorted(curves)
+    fig, ax = plt.subplots(2, len(scen), figsize=(4 * len(scen), 6.5), sharex=True, squeeze=False)
+    for j, s in enumerate(scen):
+        c = curves[s]
+        t = c.me.columns["time"]
+        for row, ch, name in ((0, "theta", r"\theta"), (1, "psi", r"\psi")):
+            a = ax[row, j]
+            for run, label, color in ((c.cs, f"CS h = {step:g} s", "tab:red"), (c.cs_fine, f"CS h = {step / 4:g} s", "tab:green")):
+                other = np.interp(t, run.columns["time"], run.columns[ch])
+                a.semilogy(t, np.maximum(np.abs(c.me.columns[ch] - other), ERROR_FLOOR), color=color, lw=0.9, label=label)
+            a.set_ylabel(rf"$|{name}_{{ME}} - {name}_{{CS}}|$ [rad]")
+            a.grid(True, alpha=0.3)
+            a.legend(loc="best", fontsize=7)
+        ax[0, j].set_title(f"{s} (SRASMC)")
+    _save(fig, ax[1], f"Model Exchange (solve_ivp) against co-simulation; below {ERROR_FLOOR:g} drawn at {ERROR_FLOOR:g}", path)

@@ -50,12 +50,22 @@ def _identical(a: RunResult, b: RunResult) -> bool:
     return all(np.array_equal(a.columns[k], b.columns[k]) for k in a.columns)
 
 
+@dataclass
+class Curves:
+    """The runs behind one scenario's rows, for the figure."""
+
+    cs: RunResult
+    cs_fine: RunResult
+    me: RunResult
+
+
 def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], done_as: tuple[str, int],
-            stage: Callable[[str], None], solver: Solver = Solver()) -> list[Difference]:
+            stage: Callable[[str], None], solver: Solver = Solver()) -> tuple[list[Difference], dict[str, Curves]]:
     """Every interface against the FMI 2.0 co-simulation at the communication step, for `specs`
     (SRASMC): FMI 2 ME, FMI 3 CS and FMI 3 ME. `done` holds the runs already made through
     `done_as` (interface, FMI version); those are reused, the others run here."""
     rows: list[Difference] = []
+    curves: dict[str, Curves] = {}
     for i, spec in enumerate(specs):
         runs: dict[tuple[str, int], RunResult] = {done_as: done[spec.name]}
         for key in (("cs", 2), ("me", 2), ("cs", 3), ("me", 3)):
@@ -67,7 +77,8 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
         me = runs[("me", 2)]
         d, at = max_differences(cs, me)
         stage(f"co-simulation at {spec.step / FINE_STEP_FACTOR:g} s for the comparison: {spec.name}")
-        ratio, fd = _refinement(spec, fmu_dir, me, d)
+        ratio, fd, fine = _refinement(spec, fmu_dir, me, d)
+        curves[spec.scenario] = Curves(cs, fine, me)
         note = (f"the co-simulation holds the voltage over each {spec.step:g}-s step; at a {FINE_STEP_FACTOR}x "
                 f"finer step the pitch difference is {ratio:.2g}x smaller")
         if ratio > 0.75 * FINE_STEP_FACTOR:
@@ -77,7 +88,7 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
             off = replace(spec, controller={**spec.controller, "sigma": 0.0})
             me_off = simulate_me(off, fmu_dir, solver)
             d_off, _ = max_differences(simulate(off, fmu_dir), me_off)
-            ratio_off, _ = _refinement(off, fmu_dir, me_off, d_off)
+            ratio_off, _, _ = _refinement(off, fmu_dir, me_off, d_off)
             note += (f", slower than first order; with the dead zone off (sigma = 0) it is {ratio_off:.2g}x, so the rest "
                      "comes from the co-simulation switching the dead zone once per step: where ||s|| stays near "
                      "sigma it chatters between adapting and not, and that converges slowly as the step shrinks")
@@ -96,14 +107,14 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
                                ("identical to FMI 2 ME (the same states and derivatives behind the other ABI), so "
                                 "the same reason as FMI 2 ME") if same_me else
                                f"differs from FMI 2 ME by {max_differences(me, me3)[0]['theta']:.2e} rad: a defect to report"))
-    return rows
+    return rows, curves
 
 
-def _refinement(spec: RunSpec, fmu_dir: Path, me: RunResult, d: dict[str, float]) -> tuple[float, dict[str, float]]:
+def _refinement(spec: RunSpec, fmu_dir: Path, me: RunResult, d: dict[str, float]) -> tuple[float, dict[str, float], RunResult]:
     """How much smaller the pitch difference to `me` gets at a finer co-simulation step."""
     fine = simulate(replace(spec, step=spec.step / FINE_STEP_FACTOR), fmu_dir)
     fd, _ = max_differences(me, fine)
-    return (d["theta"] / fd["theta"] if fd["theta"] > 0 else float("inf")), fd
+    return (d["theta"] / fd["theta"] if fd["theta"] > 0 else float("inf")), fd, fine
 
 
 def table(rows: list[Difference]) -> list[str]:

@@ -122,6 +122,15 @@ def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Cla
             *interface_table,
             "",
         ]
+        if "interfaces" in figures:
+            lines += [
+                f"![interfaces]({figures['interfaces']})",
+                "",
+                "Where a curve settles to a constant after the move (S3), the adaptation has stopped in the dead zone: "
+                "inside ||s|| < sigma any steady error |e| < sigma / c is allowed, and which one a run keeps depends on "
+                "the adaptation's path, so that part does not shrink with the step.",
+                "",
+            ]
     variants = [m for m in metrics if m["variant"]]
     if variants:
         lines += [

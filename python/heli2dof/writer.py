@@ -118,8 +118,12 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], f
     variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items()}
     extra = beyond_summary(metrics) if any(m["variant"] for m in metrics) else []
     main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
-    diffs = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
-                               (interface, fmi), stage)
+    diffs, curves = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
+                                       (interface, fmi), stage)
+    if curves:
+        stage("figure: fig_interfaces.png")
+        figures.interfaces_figure(curves, main_srasmc[0].spec.step, st.path("fig_interfaces.png"))
+        figs["interfaces"] = "fig_interfaces.png"
     stage("claims, report, metrics.json")
     st.path("report.md").write_text(report.render(specs, metrics, claims, figs, variant_titles, extra,
                                                   interfaces.table(diffs) if diffs else [], interface, fmi))

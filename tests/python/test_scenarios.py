@@ -154,6 +154,8 @@ def test_report_compares_model_exchange_with_the_cosimulation(results: Path) -> 
     assert "first order in the step" in rows["S1"]["note"]
     report = (results / "report.md").read_text()
     assert "## Interfaces" in report and report.count("| FMI 2 ME") == 4 and report.count("| FMI 3 CS |") == 4
+    assert "![interfaces](fig_interfaces.png)" in report
+    assert (results / "fig_interfaces.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_model_exchange_interface_runs_the_scenarios(tmp_path: Path, fmu_dir: Path, results: Path) -> None:
