@@ -295,107 +295,56 @@ pub unsafe fn fmi3Reset<M: FmuModel>(c: fmi3Instance) -> Status {
 
 // ---- values ------------------------------------------------------------------------------------
 
-pub unsafe fn fmi3GetFloat64<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *mut fmi3Float64,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3GetFloat64", None, mask::GET, |i| {
-            i.get_float64(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice_mut(v, nv, "values[]")?,
-            )
-        })
-    }
+/// An fmi3Get{Type} / fmi3Set{Type} over the instance method that converts and checks.
+macro_rules! getter3 {
+    ($fname:ident, $t:ty, $method:ident) => {
+        pub unsafe fn $fname<M: FmuModel>(
+            c: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            nvr: usize,
+            v: *mut $t,
+            nv: usize,
+        ) -> Status {
+            unsafe {
+                call::<M>(c, stringify!($fname), None, mask::GET, |i| {
+                    i.$method(
+                        slice(vr, nvr, "valueReferences[]")?,
+                        slice_mut(v, nv, "values[]")?,
+                    )
+                })
+            }
+        }
+    };
 }
 
-pub unsafe fn fmi3SetFloat64<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *const fmi3Float64,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3SetFloat64", None, state::SET, |i| {
-            i.set_float64(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice(v, nv, "values[]")?,
-            )
-        })
-    }
+macro_rules! setter3 {
+    ($fname:ident, $t:ty, $method:ident) => {
+        pub unsafe fn $fname<M: FmuModel>(
+            c: fmi3Instance,
+            vr: *const fmi3ValueReference,
+            nvr: usize,
+            v: *const $t,
+            nv: usize,
+        ) -> Status {
+            unsafe {
+                call::<M>(c, stringify!($fname), None, state::SET, |i| {
+                    i.$method(
+                        slice(vr, nvr, "valueReferences[]")?,
+                        slice(v, nv, "values[]")?,
+                    )
+                })
+            }
+        }
+    };
 }
 
-pub unsafe fn fmi3GetInt32<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *mut fmi3Int32,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3GetInt32", None, mask::GET, |i| {
-            i.get_int32(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice_mut(v, nv, "values[]")?,
-            )
-        })
-    }
-}
-
-pub unsafe fn fmi3SetInt32<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *const fmi3Int32,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3SetInt32", None, state::SET, |i| {
-            i.set_int32(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice(v, nv, "values[]")?,
-            )
-        })
-    }
-}
-
-pub unsafe fn fmi3GetInt64<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *mut fmi3Int64,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3GetInt64", None, mask::GET, |i| {
-            i.get_enumeration(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice_mut(v, nv, "values[]")?,
-            )
-        })
-    }
-}
-
-pub unsafe fn fmi3SetInt64<M: FmuModel>(
-    c: fmi3Instance,
-    vr: *const fmi3ValueReference,
-    nvr: usize,
-    v: *const fmi3Int64,
-    nv: usize,
-) -> Status {
-    unsafe {
-        call::<M>(c, "fmi3SetInt64", None, state::SET, |i| {
-            i.set_enumeration(
-                slice(vr, nvr, "valueReferences[]")?,
-                slice(v, nv, "values[]")?,
-            )
-        })
-    }
-}
+getter3!(fmi3GetFloat64, fmi3Float64, get_float64);
+setter3!(fmi3SetFloat64, fmi3Float64, set_float64);
+getter3!(fmi3GetInt32, fmi3Int32, get_int32);
+setter3!(fmi3SetInt32, fmi3Int32, set_int32);
+// Enumerations are Int64 in FMI 3.0.
+getter3!(fmi3GetInt64, fmi3Int64, get_enumeration);
+setter3!(fmi3SetInt64, fmi3Int64, set_enumeration);
 
 pub unsafe fn fmi3GetBoolean<M: FmuModel>(
     c: fmi3Instance,
