@@ -9,6 +9,47 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use toml::Value;
 
+thread_local! {
+    /// The last warning or error an FMU logged on this thread, for the message of a failed call.
+    static LAST_LOG: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The `fmi` crate hands an FMU's log messages to the `log` facade; this keeps the last warning
+/// or error so that a failed call can say what the FMU said about it.
+struct KeepLast;
+
+impl log::Log for KeepLast {
+    fn enabled(&self, m: &log::Metadata<'_>) -> bool {
+        m.level() <= log::Level::Warn
+    }
+
+    fn log(&self, r: &log::Record<'_>) {
+        if self.enabled(r.metadata()) {
+            let text = format!("{}", r.args());
+            LAST_LOG.with(|l| *l.borrow_mut() = Some(text));
+        }
+    }
+
+    fn flush(&self) {}
+}
+
+static KEEP_LAST: KeepLast = KeepLast;
+
+/// Keep FMU log messages for error messages (once per process; a no-op if another logger is set).
+pub fn keep_fmu_log() {
+    if log::set_logger(&KEEP_LAST).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+}
+
+/// The FMU's last logged warning or error since the previous call, if any.
+fn take_log() -> String {
+    LAST_LOG
+        .with(|l| l.borrow_mut().take())
+        .map(|m| format!("; FMU log: {m}"))
+        .unwrap_or_default()
+}
+
 /// An imported FMU: extracted once, instantiated per run.
 pub struct Fmu {
     pub path: PathBuf,
@@ -30,6 +71,7 @@ fn read_description(path: &Path) -> Result<ModelDescription, String> {
 
 impl Fmu {
     pub fn load(path: &Path) -> Result<Self, String> {
+        keep_fmu_log();
         let md = read_description(path)?;
         let import: Fmi2Import =
             fmi::import::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -65,10 +107,12 @@ impl Fmu {
     }
 
     pub fn instantiate(&self, name: &str) -> Result<Slave<'_>, String> {
+        // A message from an earlier instance must not explain this one's failure.
+        let _ = take_log();
         let inst = self
             .import
             .instantiate_cs(name, false, false)
-            .map_err(|e| format!("{}: fmi2Instantiate: {e}", self.id))?;
+            .map_err(|e| format!("{}: fmi2Instantiate: {e}{}", self.id, take_log()))?;
         Ok(Slave {
             fmu: self,
             inst,
@@ -88,11 +132,12 @@ macro_rules! check {
     ($self:ident, $call:literal, $e:expr) => {
         $e.map(|_| ()).map_err(|e| {
             format!(
-                "{} ({}): {} failed at t = {}: {e:?}",
+                "{} ({}): {} failed at t = {}: {e:?}{}",
                 $self.fmu.id,
                 $self.inst.name(),
                 $call,
-                $self.time
+                $self.time,
+                take_log()
             )
         })
     };

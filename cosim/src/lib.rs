@@ -6,6 +6,7 @@
 pub mod floor;
 pub mod fmu;
 pub mod scenario;
+pub mod study;
 
 use fmu::Fmu;
 use scenario::RunSpec;
@@ -95,9 +96,11 @@ pub fn grid(stop: f64, h: f64) -> Vec<f64> {
     heli::closed_loop::time_grid(0.0, stop, h)
 }
 
-/// One closed-loop run: the call sequence of `cosim.py`'s `simulate`.
 /// Instantiate and initialize both FMUs for `spec`, as `cosim.py` does.
-fn start<'a>(pair: &'a Pair, spec: &RunSpec) -> Result<(fmu::Slave<'a>, fmu::Slave<'a>), String> {
+pub(crate) fn start<'a>(
+    pair: &'a Pair,
+    spec: &RunSpec,
+) -> Result<(fmu::Slave<'a>, fmu::Slave<'a>), String> {
     let mut plant = pair.plant.instantiate("plant")?;
     let mut ctrl = pair.controller.instantiate("controller")?;
     plant.setup(spec.stop_time)?;

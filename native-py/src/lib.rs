@@ -1,0 +1,132 @@
+//! `heli2dof_native`: the native study engine for Python. An `Engine` loads the two FMUs once;
+//! `run_chunk` runs a list of closed-loop runs through them (the `fmi` crate, no Python per
+//! step) and returns one row of metrics per run. A run that fails is a row with its status and
+//! message, never an exception that loses the chunk.
+#![forbid(unsafe_code)]
+
+use heli_cosim::scenario::RunSpec;
+use heli_cosim::study::{self, METRICS};
+use heli_cosim::{Pair, fmu::Fmu};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use toml::Value;
+
+/// The two FMUs, imported once per process and instantiated per run.
+#[pyclass(unsendable, module = "heli2dof_native")]
+struct Engine {
+    pair: Pair,
+}
+
+fn value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
+    // bool before int: Python's bool is an int.
+    if v.is_instance_of::<PyBool>() {
+        Ok(Value::Boolean(v.extract()?))
+    } else if v.is_instance_of::<PyInt>() {
+        Ok(Value::Integer(v.extract()?))
+    } else if v.is_instance_of::<PyFloat>() {
+        Ok(Value::Float(v.extract()?))
+    } else if v.is_instance_of::<PyString>() {
+        Ok(Value::String(v.extract()?))
+    } else {
+        Err(PyTypeError::new_err(format!(
+            "{key}: expected a number, a bool or a string, got {}",
+            v.get_type().name()?
+        )))
+    }
+}
+
+fn table(run: &Bound<'_, PyDict>, key: &str) -> PyResult<BTreeMap<String, Value>> {
+    let mut out = BTreeMap::new();
+    if let Some(t) = run.get_item(key)? {
+        let t = t
+            .cast::<PyDict>()
+            .map_err(|_| PyTypeError::new_err(format!("run.{key} must be a dict")))?;
+        for (k, v) in t.iter() {
+            let k: String = k.extract()?;
+            out.insert(k.clone(), value(&format!("{key}.{k}"), &v)?);
+        }
+    }
+    Ok(out)
+}
+
+fn number(run: &Bound<'_, PyDict>, key: &str) -> PyResult<f64> {
+    run.get_item(key)?
+        .ok_or_else(|| PyValueError::new_err(format!("run has no {key:?}")))?
+        .extract()
+}
+
+/// A run as Python describes it: `law`, `step`, `stop_time`, and the `plant`, `plant_scale`
+/// and `controller` tables of a scenario run.
+fn spec(run: &Bound<'_, PyAny>) -> PyResult<RunSpec> {
+    let run = run
+        .cast::<PyDict>()
+        .map_err(|_| PyTypeError::new_err("each run must be a dict"))?;
+    let law: String = run
+        .get_item("law")?
+        .ok_or_else(|| PyValueError::new_err("run has no \"law\""))?
+        .extract()?;
+    let plant_scale = table(run, "plant_scale")?
+        .into_iter()
+        .map(|(k, v)| match v {
+            Value::Float(x) => Ok((k, x)),
+            Value::Integer(i) => Ok((k, i as f64)),
+            other => Err(PyTypeError::new_err(format!(
+                "plant_scale.{k}: expected a number, got {other}"
+            ))),
+        })
+        .collect::<PyResult<_>>()?;
+    Ok(RunSpec {
+        scenario: String::new(),
+        law,
+        step: number(run, "step")?,
+        stop_time: number(run, "stop_time")?,
+        plant: table(run, "plant")?,
+        plant_scale,
+        controller: table(run, "controller")?,
+    })
+}
+
+#[pymethods]
+impl Engine {
+    #[new]
+    fn new(plant: PathBuf, controller: PathBuf) -> PyResult<Self> {
+        let load = |p: &PathBuf| Fmu::load(p).map_err(PyValueError::new_err);
+        Ok(Self {
+            pair: Pair {
+                plant: load(&plant)?,
+                controller: load(&controller)?,
+            },
+        })
+    }
+
+    /// Run every run of `runs` (a list of dicts) and return one `(status, message, metrics)`
+    /// per run, `metrics` in the order of `METRICS`. Malformed runs raise before any runs.
+    fn run_chunk(&self, runs: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, Vec<f64>)>> {
+        let specs: Vec<RunSpec> = runs
+            .try_iter()?
+            .map(|r| spec(&r?))
+            .collect::<PyResult<_>>()?;
+        Ok(specs
+            .iter()
+            .map(|s| {
+                let o = study::run(&self.pair, s);
+                (
+                    o.status.label().to_owned(),
+                    o.status.message().to_owned(),
+                    o.metrics.to_vec(),
+                )
+            })
+            .collect())
+    }
+}
+
+#[pymodule]
+fn heli2dof_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Engine>()?;
+    m.add("METRICS", METRICS.to_vec())?;
+    m.add("BOUND_ANGLE", study::BOUND_ANGLE)?;
+    Ok(())
+}
