@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use toml::Value;
 
 /// The two FMUs, imported once per process and instantiated per run.
-#[pyclass(unsendable, module = "heli2dof_native")]
+#[pyclass(module = "heli2dof_native")]
 struct Engine {
     pair: Pair,
 }

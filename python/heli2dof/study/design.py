@@ -61,10 +61,10 @@ def samples(spec: Spec) -> Samples:
         u = np.clip(u, 1e-12, 1 - 1e-12)  # a normal's ppf is infinite at 0 and 1
         return Samples(np.stack([q.ppf(u[:, i]) for i, q in enumerate(qs)], axis=1), np.full(len(u), np.nan))
     if spec.radii:
-        per = spec.n // len(spec.radii)
+        per = [len(a) for a in np.array_split(np.arange(spec.n), len(spec.radii))]
         # One stream per radius, so that adding a radius leaves the others' samples as they were.
-        parts = [1.0 + r * (2.0 * _unit(spec.design, per, d, spec.seed * 1000 + k) - 1.0)
-                 for k, r in enumerate(spec.radii)]
+        parts = [1.0 + r * (2.0 * _unit(spec.design, m, d, spec.seed * 1000 + k) - 1.0)
+                 for k, (r, m) in enumerate(zip(spec.radii, per))]
         level = np.repeat(np.asarray(spec.radii), per)
         return Samples(np.concatenate(parts), level)
     u = np.clip(_unit(spec.design, spec.n, d, spec.seed), 1e-12, 1 - 1e-12)

@@ -93,7 +93,7 @@ class Spec:
     design: str
     n: int  # samples (saltelli: base samples N)
     levels: tuple[int, ...]  # grid only, one per quantity
-    radii: tuple[float, ...]  # nested boxes (random, lhs): each radius gets n / len(radii) samples
+    radii: tuple[float, ...]  # nested boxes (random, lhs): the n samples split evenly between them
     criterion_metric: str
     bound: float
     quantities: tuple[Quantity, ...]
@@ -332,8 +332,8 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> Spec:
             if radii[-1] > min(1.0 - q.low, q.high - 1.0) + 1e-12:
                 raise UsageError(f"design.radii: {radii[-1]:g} reaches outside quantity {q.name}'s range "
                                  f"[{q.low:g}, {q.high:g}] about 1")
-        if n % len(radii):
-            raise UsageError(f"design.n = {n}: must be a multiple of the {len(radii)} radii")
+        if n < len(radii):
+            raise UsageError(f"design.n = {n}: fewer samples than the {len(radii)} radii")
     if kind == "saltelli":
         total = n * (len(qs) + 2)
     else:

@@ -1,0 +1,142 @@
+"""The study's figures: robustness maps (grid of two quantities), CDFs of the criterion
+(sampled designs), the passing share against the uncertainty radius, and Sobol indices."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
+
+from .analysis import Headline, Sobol, law_rows, wilson  # noqa: E402
+from .spec import Quantity, Spec  # noqa: E402
+
+LABEL = {"srasmc": "SRASMC", "smc": "SMC"}
+FLOOR = 1e-4  # % : errors below this are drawn at it on the log colour scale
+
+
+def _qlabel(q: Quantity) -> str:
+    what = ", ".join(q.parameters)
+    return f"{q.name}: {what} {'x' if q.kind == 'scale' else '='}"
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def robustness_map(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
+    """The criterion over the grid, one panel per law, one colour scale, the bound as a contour."""
+    qa, qb = spec.quantities
+    na, nb = spec.levels
+    col = spec.criterion_column
+    fig, axes = plt.subplots(1, len(spec.laws), figsize=(5.6 * len(spec.laws), 4.8), squeeze=False)
+    vals = [np.asarray(law_rows(rows, law)[col], dtype=float) for law in spec.laws]
+    finite = np.concatenate([v[np.isfinite(v)] for v in vals]) if vals else np.array([1.0])
+    vmax = max(float(np.max(finite)) if finite.size else 1.0, spec.bound * 10)
+    norm = LogNorm(vmin=FLOOR, vmax=vmax)
+    im = None
+    for ax, law, v in zip(axes[0], spec.laws, vals):
+        r = law_rows(rows, law)
+        a = r[qa.name].reshape(na, nb)
+        b = r[qb.name].reshape(na, nb)
+        z = v.reshape(na, nb)
+        failed = ~np.isfinite(z)
+        im = ax.pcolormesh(a, b, np.maximum(np.where(failed, np.nan, z), FLOOR), norm=norm, cmap="viridis",
+                           shading="nearest")
+        if failed.any():
+            ax.scatter(a[failed], b[failed], marker="x", color="red", s=14, lw=0.8,
+                       label=f"diverged or failed ({int(failed.sum())})")
+        zz = np.where(failed, vmax * 10, z)
+        if np.nanmin(zz) <= spec.bound <= np.nanmax(zz):
+            cs = ax.contour(a, b, zz, levels=[spec.bound], colors="white", linewidths=1.6)
+            ax.clabel(cs, fmt=lambda _x: f"{spec.bound:g} %", fontsize=8)
+        for m in spec.marks:
+            if qa.name in m.at and qb.name in m.at:
+                ax.plot(m.at[qa.name], m.at[qb.name], marker="*", ms=14, color="orange", mec="black",
+                        ls="none", label=m.label)
+        npass = int(np.sum(r["passed"]))
+        ax.set_title(f"{LABEL.get(law, law)}: {npass} of {len(z.ravel())} grid points meet {spec.bound:g} %")
+        ax.set_xlabel(_qlabel(qa))
+        ax.set_ylabel(_qlabel(qb))
+        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+    if im is not None:
+        fig.colorbar(im, ax=list(axes[0]), label=f"{col} (worst axis), log scale", shrink=0.9)
+    fig.suptitle(f"{spec.title}\n(white line: the {spec.bound:g} % bound; {spec.base.scenario} base run)", fontsize=10)
+    fig.set_layout_engine("constrained")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def cdfs(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
+    """Empirical CDF of the criterion per law; one curve per radius in a nested design."""
+    col = spec.criterion_column
+    fig, axes = plt.subplots(1, len(spec.laws), figsize=(5.6 * len(spec.laws), 4.2), squeeze=False, sharey=True)
+    for ax, law in zip(axes[0], spec.laws):
+        r = law_rows(rows, law)
+        groups = [(f"+-{lv * 100:g} %", r["level"] == lv) for lv in spec.radii] if spec.radii else [("all", np.ones(len(r[col]), bool))]
+        cmap = plt.get_cmap("plasma")
+        for k, (name, sel) in enumerate(groups):
+            v = np.asarray(r[col], dtype=float)[sel]
+            v = np.where(np.isfinite(v), np.maximum(v, FLOOR), np.inf)
+            xs = np.sort(v)
+            ys = np.arange(1, len(xs) + 1) / len(xs)
+            share = float(np.mean(r["passed"][sel]))
+            ax.step(xs[np.isfinite(xs)], ys[np.isfinite(xs)], where="post",
+                    color=cmap(k / max(1, len(groups) - 1) * 0.85), lw=1.3, label=f"{name}: {share * 100:.1f} % pass")
+        ax.axvline(spec.bound, color="black", ls="--", lw=1)
+        ax.axhline(0.95, color="gray", ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"{col} (worst axis)")
+        ax.set_title(LABEL.get(law, law))
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+    axes[0][0].set_ylabel("share of samples with at most this error")
+    fig.suptitle(f"{spec.title} (dashed: the {spec.bound:g} % bound; diverged runs never reach 1)", fontsize=10)
+    return _save(fig, path)
+
+
+def radius_share(spec: Spec, heads: dict[str, Headline], path: Path) -> Path:
+    """The share of samples within each radius that meets the bound, per law, with 95 % intervals."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    colors = {"srasmc": "tab:blue", "smc": "tab:red"}
+    for law, h in heads.items():
+        rr = np.array([row.radius for row in h.table]) * 100
+        sh = np.array([row.share for row in h.table])
+        ci = np.array([wilson(row.passed, row.inside) for row in h.table])
+        ax.plot(rr, sh * 100, marker="o", color=colors.get(law), label=LABEL.get(law, law))
+        ax.fill_between(rr, ci[:, 0] * 100, ci[:, 1] * 100, color=colors.get(law), alpha=0.15)
+    ax.axhline(95, color="gray", ls=":", lw=1)
+    ax.set_xlabel("uniform uncertainty radius: every factor within 1 +- r [%]")
+    ax.set_ylabel(f"samples meeting {spec.bound:g} % [%]")
+    ax.set_ylim(-3, 103)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(spec.title, fontsize=10)
+    return _save(fig, path)
+
+
+def sobol_bars(spec: Spec, res: dict[str, Sobol], path: Path) -> Path:
+    fig, axes = plt.subplots(1, len(res), figsize=(5.8 * len(res), 4.2), squeeze=False, sharey=True)
+    for ax, (law, s) in zip(axes[0], res.items()):
+        x = np.arange(len(s.names))
+        ax.bar(x - 0.2, s.s1, 0.4, yerr=s.s1_conf, capsize=2, label="first order S1", color="tab:cyan")
+        ax.bar(x + 0.2, s.st, 0.4, yerr=s.st_conf, capsize=2, label="total order ST", color="tab:purple")
+        ax.set_xticks(x, s.names, rotation=45, ha="right")
+        ax.axhline(0, color="black", lw=0.6)
+        ax.set_title(f"{LABEL.get(law, law)}" + (f" ({s.replaced} runs without a figure set to the worst)" if s.replaced else ""))
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    metric = ("log10 " if spec.sensitivity_log else "") + spec.sensitivity_metric
+    axes[0][0].set_ylabel(f"Sobol index of {metric} (95 % intervals)")
+    fig.suptitle(spec.title, fontsize=10)
+    return _save(fig, path)
