@@ -19,10 +19,11 @@ const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
 #[command(
     name = "cargo xtask",
     bin_name = "cargo xtask",
-    about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `cosim`, `test`, `bench` \
-             and `setup` first install what they need (idempotently): a Python virtual environment \
-             .venv with the pinned python/requirements.txt and the heli2dof package; `test`, `bench` \
-             and `setup` also the Debian packages libclang-dev, valgrind and gcc.",
+    about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `study`, `cosim`, `test`, \
+             `bench` and `setup` first install what they need (idempotently): a Python virtual \
+             environment .venv with the pinned python/requirements.txt, the heli2dof package and the \
+             heli2dof_native extension (built from native-py/ with maturin); `test`, `bench` and \
+             `setup` also the Debian packages libclang-dev, valgrind and gcc.",
     disable_help_subcommand = true,
     arg_required_else_help = true
 )]
@@ -33,8 +34,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Install everything: Debian packages libclang-dev, valgrind, gcc (apt-get, only if missing)
-    /// and .venv with the pinned Python requirements and the heli2dof package (editable)
+    /// Install everything: Debian packages libclang-dev, valgrind, gcc (apt-get, only if missing),
+    /// .venv with the pinned Python requirements and the heli2dof package (editable), and the
+    /// heli2dof_native extension built from our crates with maturin
     Setup,
     /// Build both FMUs (release) and package them deterministically into target/fmu/
     Fmus,
@@ -52,6 +54,18 @@ enum Cmd {
     /// `heli2dof scenarios`; `cargo xtask scenarios --help` lists them)
     #[command(disable_help_flag = true)]
     Scenarios {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
+    /// Build the FMUs and run a robustness study on Dask (the arguments are those of
+    /// `heli2dof study`: SPEC.toml or a shipped study, --out DIR, --scheduler, --engine, --resume;
+    /// `cargo xtask study --help` lists them)
+    #[command(disable_help_flag = true)]
+    Study {
         #[arg(
             trailing_var_arg = true,
             allow_hyphen_values = true,
@@ -221,6 +235,11 @@ fn is_noise(line: &str) -> bool {
 
 fn cargo() -> Command {
     let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    // The extension's PyO3 build looks for a Python; the same one as maturin's keeps cargo from
+    // rebuilding PyO3 each time a workspace command follows the set-up.
+    if venv_python().exists() {
+        c.env("PYO3_PYTHON", venv_python());
+    }
     c.current_dir(root());
     c
 }
@@ -343,11 +362,55 @@ fn ensure_venv() -> Res {
     std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()).into())
 }
 
+/// Build the `heli2dof_native` extension (PyO3, from `native-py/` and the `cosim` crate) with the
+/// venv's maturin and install it into .venv, unless the stamp says this exact wheel is installed.
+/// Cargo's own incremental build makes the no-change case a second or two.
+fn ensure_native_extension() -> Res {
+    let wheels = root().join("target/wheels");
+    let _ = std::fs::remove_dir_all(&wheels);
+    eprintln!("xtask: building the heli2dof_native extension (maturin, release)");
+    run(Command::new(root().join(".venv/bin/maturin"))
+        .args(["build", "--release", "--quiet", "--manifest-path"])
+        .arg(root().join("native-py/Cargo.toml"))
+        .arg("--out")
+        .arg(&wheels)
+        .arg("--interpreter")
+        .arg(venv_python())
+        // A fixed archive date makes the same build the same wheel, so the stamp below holds.
+        .env("SOURCE_DATE_EPOCH", "315532800"))?;
+    let wheel = std::fs::read_dir(&wheels)
+        .map_err(|e| format!("{}: {e}", wheels.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "whl"))
+        .ok_or("maturin wrote no wheel into target/wheels")?;
+    let bytes = std::fs::read(&wheel).map_err(|e| format!("{}: {e}", wheel.display()))?;
+    let want = format!("{:x}", Sha256::digest(&bytes));
+    let stamp = root().join(".venv/.heli2dof_native.sha256");
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) {
+        eprintln!("xtask: heli2dof_native up to date in .venv");
+        return Ok(());
+    }
+    eprintln!("xtask: installing {} into .venv", wheel.display());
+    run(Command::new(venv_python())
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--force-reinstall",
+            "--quiet",
+        ])
+        .arg(&wheel))?;
+    std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()).into())
+}
+
 fn setup(with_test_tools: bool) -> Res {
     if with_test_tools {
         ensure_debian_packages(&DEBIAN_FOR_TESTS)?;
     }
-    ensure_venv()
+    ensure_venv()?;
+    ensure_native_extension()
 }
 
 /// Write `bytes` to `path` through a temporary file and a rename: no half-written FMU.
@@ -517,7 +580,7 @@ fn test(pytest_args: &[String]) -> Res {
     let mut counts = Counts::default();
     let total_stages = 8;
     let r = (|| -> Res {
-        st.run("set-up (Debian packages, .venv)", || setup(true))?;
+        st.run("set-up (Debian packages, .venv, heli2dof_native)", || setup(true))?;
         st.run("cargo fmt --check", || {
             run(cargo().args(["fmt", "--all", "--", "--check"]))
         })?;
@@ -614,10 +677,35 @@ fn scenarios(args: &[String]) -> Res {
         return child_exit(&mut c);
     }
     let mut st = Stages::new();
-    st.run("set-up (.venv)", || setup(false))?;
+    st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
     st.run("build and package the FMUs", fmus)?;
     st.run("scenarios", || {
         let mut c = python(&["-m", "heli2dof.scenarios"]);
+        c.args(args);
+        child_exit(&mut c)
+    })?;
+    Ok(())
+}
+
+fn study(args: &[String]) -> Res {
+    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
+        // Help (and the missing-spec error) need neither the build nor Dask.
+        let py = if venv_python().exists() {
+            venv_python()
+        } else {
+            PathBuf::from("python3")
+        };
+        let mut c = Command::new(py);
+        c.env("PYTHONPATH", root().join("python"))
+            .args(["-m", "heli2dof", "study"])
+            .args(args);
+        return child_exit(&mut c);
+    }
+    let mut st = Stages::new();
+    st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
+    st.run("build and package the FMUs", fmus)?;
+    st.run("study", || {
+        let mut c = python(&["-m", "heli2dof", "study"]);
         c.args(args);
         child_exit(&mut c)
     })?;
@@ -725,6 +813,9 @@ fn bench(reps: u32) -> Res {
         bench_output(cargo().args(["bench", "-p", "heli-cosim"]))
     })?;
     let instr = st.run("callgrind instruction counts", instructions_per_step)?;
+    let studies = st.run("study throughput on Dask (native, fmpy) and the 10 000-sample Monte Carlo", || {
+        bench_output(python(&["-m", "heli2dof.study.bench"]).current_dir(root()))
+    })?;
     let (fmpy, nat, floor) = (
         figure(&py, "fmpy_suite_ms")?,
         figure(&native, "native_suite_ms")?,
@@ -769,6 +860,36 @@ fn bench(reps: u32) -> Res {
             name = line.trim().to_owned();
         }
     }
+    let floor_per_core = 8_000.0 / floor;
+    let (inproc, one, two, fmpy2, mc) = (
+        figure(&studies, "study_native_inprocess_runs_per_s")?,
+        figure(&studies, "study_native_1w_runs_per_s")?,
+        figure(&studies, "study_native_2w_runs_per_s")?,
+        figure(&studies, "study_fmpy_2w_runs_per_s")?,
+        figure(&studies, "study_mc10k_seconds")?,
+    );
+    md.push_str("\n## Studies: the paper's S1 run (10 s, h = 1 ms), both laws in turn, runs per second\n\n");
+    md.push_str("| engine | where | runs/s | per core | vs. no-FMI floor |\n|---|---|---|---|---|\n");
+    for (name, place, rate, cores) in [
+        ("native (heli2dof_native)", "this process, no Dask", inproc, 1.0),
+        ("native (heli2dof_native)", "local Dask cluster, 1 worker", one, 1.0),
+        ("native (heli2dof_native)", "local Dask cluster, 2 workers", two, 2.0),
+        ("fmpy (reset per run)", "local Dask cluster, 2 workers", fmpy2, 2.0),
+        ("no-FMI floor (heli crate)", "this process", floor_per_core, 1.0),
+    ] {
+        md.push_str(&format!(
+            "| {name} | {place} | {rate:.1} | {:.1} | {:.2}x |\n",
+            rate / cores,
+            floor_per_core / (rate / cores)
+        ));
+    }
+    md.push_str(&format!(
+        "\nScaling 1 -> 2 workers: {:.2}x. Native / fmpy (2 workers each): {:.0}x. \
+         The shipped 10 000-sample Monte Carlo (20 000 runs, S2 base, both laws), end to end on the \
+         local cluster: {mc:.1} s.\n",
+        two / one,
+        two / fmpy2
+    ));
     md.push_str("\n## Plant accuracy per cost (S4 SRASMC voltages replayed open loop, 10 s)\n\n");
     md.push_str(&accuracy);
     let path = root().join("target/bench/summary.md");
@@ -791,7 +912,7 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             let commands = if e.kind() == clap::error::ErrorKind::InvalidSubcommand {
-                "; commands: setup, fmus, test, scenarios, cosim, bench (cargo xtask --help)"
+                "; commands: setup, fmus, test, scenarios, study, cosim, bench (cargo xtask --help)"
             } else {
                 ""
             };
@@ -804,6 +925,7 @@ fn main() -> ExitCode {
         Cmd::Fmus => fmus(),
         Cmd::Test { pytest } => test(&pytest),
         Cmd::Scenarios { args } => scenarios(&args),
+        Cmd::Study { args } => study(&args),
         Cmd::Cosim { args } => cosim(&args),
         Cmd::Bench { reps } => bench(reps),
     };
