@@ -64,6 +64,24 @@ thrust = 0.8
 """
 
 
+TEST_SECONDS = 300  # no test here takes a tenth of this; a hung cluster fails the test instead
+
+
+def _too_long(_sig: int, _frame: Any) -> None:
+    raise TimeoutError(f"test ran longer than {TEST_SECONDS} s")
+
+
+@pytest.fixture(autouse=True)
+def bounded_in_time() -> Iterator[None]:
+    old = signal.signal(signal.SIGALRM, _too_long)
+    signal.setitimer(signal.ITIMER_REAL, TEST_SECONDS)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 @pytest.fixture(scope="module")
 def cat(fmu_dir: Path) -> Catalogue:
     return Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -101,7 +102,8 @@ def cdfs(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8, loc="lower right")
     axes[0][0].set_ylabel("share of samples with at most this error")
-    fig.suptitle(f"{spec.title} (dashed: the {spec.bound:g} % bound; diverged runs never reach 1)", fontsize=10)
+    fig.suptitle(textwrap.fill(f"{spec.title} (dashed: the {spec.bound:g} % bound; diverged runs never reach 1)", 130),
+                 fontsize=10)
     return _save(fig, path)
 
 
@@ -121,7 +123,7 @@ def radius_share(spec: Spec, heads: dict[str, Headline], path: Path) -> Path:
     ax.set_ylim(-3, 103)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    ax.set_title(spec.title, fontsize=10)
+    ax.set_title(textwrap.fill(spec.title, 80), fontsize=9)
     return _save(fig, path)
 
 
@@ -138,5 +140,5 @@ def sobol_bars(spec: Spec, res: dict[str, Sobol], path: Path) -> Path:
         ax.legend(fontsize=8)
     metric = ("log10 " if spec.sensitivity_log else "") + spec.sensitivity_metric
     axes[0][0].set_ylabel(f"Sobol index of {metric} (95 % intervals)")
-    fig.suptitle(spec.title, fontsize=10)
+    fig.suptitle(textwrap.fill(spec.title, 130), fontsize=10)
     return _save(fig, path)
