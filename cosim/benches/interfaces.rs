@@ -217,8 +217,10 @@ fn benches(c: &mut Criterion) {
         );
 
         // Model Exchange right-hand side: SetContinuousStates + GetDerivatives.
-        let x = [0.1, 0.2, 0.3, -0.4];
-        let mut dx = [0.0; 4];
+        // The four mechanical states and the two motor-lag states (inert with the lag off; the
+        // plant has six states since the lag exists).
+        let x = [0.1, 0.2, 0.3, -0.4, 0.0, 0.0];
+        let mut dx = [0.0; 6];
         let m2 = inst2(
             c"m2".as_ptr(),
             0,
@@ -244,8 +246,8 @@ fn benches(c: &mut Criterion) {
             "interfaces: FMI 2 ME plant SetContinuousStates + GetDerivatives",
             |b| {
                 b.iter(|| {
-                    assert_eq!(sx2(m2, black_box(x.as_ptr()), 4), 0);
-                    assert_eq!(gd2(m2, dx.as_mut_ptr(), 4), 0);
+                    assert_eq!(sx2(m2, black_box(x.as_ptr()), 6), 0);
+                    assert_eq!(gd2(m2, dx.as_mut_ptr(), 6), 0);
                     black_box(dx);
                 })
             },
@@ -254,7 +256,7 @@ fn benches(c: &mut Criterion) {
             "interfaces: FMI 2 ME plant GetDerivatives alone (no recalculation)",
             |b| {
                 b.iter(|| {
-                    assert_eq!(gd2(m2, dx.as_mut_ptr(), 4), 0);
+                    assert_eq!(gd2(m2, dx.as_mut_ptr(), 6), 0);
                     black_box(dx);
                 })
             },
@@ -263,7 +265,7 @@ fn benches(c: &mut Criterion) {
             "interfaces: FMI 2 ME plant SetContinuousStates alone",
             |b| {
                 b.iter(|| {
-                    assert_eq!(sx2(m2, black_box(x.as_ptr()), 4), 0);
+                    assert_eq!(sx2(m2, black_box(x.as_ptr()), 6), 0);
                 })
             },
         );
@@ -295,8 +297,8 @@ fn benches(c: &mut Criterion) {
             "interfaces: FMI 3 ME plant SetContinuousStates + GetContinuousStateDerivatives",
             |b| {
                 b.iter(|| {
-                    assert_eq!(sx3(m3, black_box(x.as_ptr()), 4), 0);
-                    assert_eq!(gd3(m3, dx.as_mut_ptr(), 4), 0);
+                    assert_eq!(sx3(m3, black_box(x.as_ptr()), 6), 0);
+                    assert_eq!(gd3(m3, dx.as_mut_ptr(), 6), 0);
                     black_box(dx);
                 })
             },

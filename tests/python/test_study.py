@@ -22,7 +22,7 @@ from heli2dof.scenarios import DEFAULT_SCENARIOS
 from heli2dof.study.cli import SHIPPED, main
 from heli2dof.study.design import run_for, samples
 from heli2dof.study.engines import METRIC_COLUMNS, open_engine
-from heli2dof.study.execute import FmuShipment, Plan, connect, execute, fmu_hash, prepare_out, read_fmus
+from heli2dof.study.execute import FmuShipment, Plan, connect, execute, fmu_hash, read_fmus, start_out
 from heli2dof.study.spec import load_spec
 from heli2dof.validate import Catalogue
 
@@ -439,7 +439,7 @@ def test_a_worker_killed_mid_study_loses_nothing_and_duplicates_nothing(cluster:
     fmus = read_fmus(fmu_dir)
     plan = Plan(spec, samples(spec), 3, "native", fmu_hash(fmus))
     out = tmp_path / "out"
-    prepare_out(out, plan, resume=False)
+    start_out(out, plan)
     c = connect(cluster.address, None)
     killed: list[int] = []
 
@@ -524,3 +524,41 @@ def test_the_plugin_writes_the_fmus_once_by_content(tmp_path: Path, fmu_dir: Pat
     p.write_bytes(b"damaged")
     FmuShipment(read_fmus(fmu_dir)).setup()
     assert p.read_bytes() == (fmu_dir / "Heli2DofPlant.fmu").read_bytes()
+
+
+def test_a_chunk_that_fails_on_every_try_stops_the_study_with_its_reason(tmp_path: Path, fmu_dir: Path,
+                                                                         cat: Catalogue) -> None:
+    """Not a run's failure (those are rows): a task that cannot run at all, here a malformed run."""
+    from heli2dof.study.execute import ChunkFailed
+
+    spec = load_spec(write_spec(tmp_path, '[design]\nkind = "random"\nn = 2\n' + QUANTITY), cat, DEFAULT_SCENARIOS)
+    fmus = read_fmus(fmu_dir)
+
+    class Broken(Plan):
+        def run_dict(self, run: int) -> dict[str, Any]:
+            return {**super().run_dict(run), "step": "one millisecond"}
+
+    plan = Broken(spec, samples(spec), 2, "native", fmu_hash(fmus))
+    out = tmp_path / "out"
+    start_out(out, plan)
+    c = connect(None, 1)
+    try:
+        with pytest.raises(ChunkFailed, match=r"chunk \d failed on the cluster: TypeError"):
+            execute(plan, out, list(range(plan.n_chunks)), c, fmus, progress=False)
+    finally:
+        c.close()
+    assert not list((out / "runs").iterdir())
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path: Path, fmu_dir: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+
+    with socket.socket() as s:  # a port on 127.0.0.1 that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec = write_spec(tmp_path, '[design]\nkind = "random"\nn = 2\n' + QUANTITY)
+    assert study([str(spec), "--out", str(tmp_path / "o"), "--scheduler", f"tcp://127.0.0.1:{port}"], fmu_dir) == 2
+    err = capsys.readouterr().err
+    assert f"--scheduler tcp://127.0.0.1:{port}: cannot connect" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()

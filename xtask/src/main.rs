@@ -580,7 +580,9 @@ fn test(pytest_args: &[String]) -> Res {
     let mut counts = Counts::default();
     let total_stages = 8;
     let r = (|| -> Res {
-        st.run("set-up (Debian packages, .venv, heli2dof_native)", || setup(true))?;
+        st.run("set-up (Debian packages, .venv, heli2dof_native)", || {
+            setup(true)
+        })?;
         st.run("cargo fmt --check", || {
             run(cargo().args(["fmt", "--all", "--", "--check"]))
         })?;
@@ -813,9 +815,10 @@ fn bench(reps: u32) -> Res {
         bench_output(cargo().args(["bench", "-p", "heli-cosim"]))
     })?;
     let instr = st.run("callgrind instruction counts", instructions_per_step)?;
-    let studies = st.run("study throughput on Dask (native, fmpy) and the 10 000-sample Monte Carlo", || {
-        bench_output(python(&["-m", "heli2dof.study.bench"]).current_dir(root()))
-    })?;
+    let studies = st.run(
+        "study throughput on Dask (native, fmpy) and the 10 000-sample Monte Carlo",
+        || bench_output(python(&["-m", "heli2dof.study.bench"]).current_dir(root())),
+    )?;
     let (fmpy, nat, floor) = (
         figure(&py, "fmpy_suite_ms")?,
         figure(&native, "native_suite_ms")?,
@@ -868,14 +871,43 @@ fn bench(reps: u32) -> Res {
         figure(&studies, "study_fmpy_2w_runs_per_s")?,
         figure(&studies, "study_mc10k_seconds")?,
     );
-    md.push_str("\n## Studies: the paper's S1 run (10 s, h = 1 ms), both laws in turn, runs per second\n\n");
-    md.push_str("| engine | where | runs/s | per core | vs. no-FMI floor |\n|---|---|---|---|---|\n");
+    md.push_str(
+        "\n## Studies: the paper's S1 run (10 s, h = 1 ms), both laws in turn, runs per second\n\n",
+    );
+    md.push_str(
+        "| engine | where | runs/s | per core | vs. no-FMI floor |\n|---|---|---|---|---|\n",
+    );
     for (name, place, rate, cores) in [
-        ("native (heli2dof_native)", "this process, no Dask", inproc, 1.0),
-        ("native (heli2dof_native)", "local Dask cluster, 1 worker", one, 1.0),
-        ("native (heli2dof_native)", "local Dask cluster, 2 workers", two, 2.0),
-        ("fmpy (reset per run)", "local Dask cluster, 2 workers", fmpy2, 2.0),
-        ("no-FMI floor (heli crate)", "this process", floor_per_core, 1.0),
+        (
+            "native (heli2dof_native)",
+            "this process, no Dask",
+            inproc,
+            1.0,
+        ),
+        (
+            "native (heli2dof_native)",
+            "local Dask cluster, 1 worker",
+            one,
+            1.0,
+        ),
+        (
+            "native (heli2dof_native)",
+            "local Dask cluster, 2 workers",
+            two,
+            2.0,
+        ),
+        (
+            "fmpy (reset per run)",
+            "local Dask cluster, 2 workers",
+            fmpy2,
+            2.0,
+        ),
+        (
+            "no-FMI floor (heli crate)",
+            "this process",
+            floor_per_core,
+            1.0,
+        ),
     ] {
         md.push_str(&format!(
             "| {name} | {place} | {rate:.1} | {:.1} | {:.2}x |\n",

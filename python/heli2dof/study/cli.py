@@ -102,23 +102,25 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from .execute import connect, execute
+    from .execute import ChunkFailed, connect, execute, start_out
     from .report import write_report
 
     todo = [i for i in range(plan.n_chunks) if i not in done]
-    stage(t0, f"{spec.title}: {smp.n} samples x {len(spec.laws)} laws = {plan.n_runs} runs in {plan.n_chunks} "
-          f"chunks of {plan.chunk_size}, {args.engine} engine"
-          + (f"; resuming: {len(done)} chunks on disk, {len(todo)} to run" if args.resume else ""))
-    old = signal.signal(signal.SIGTERM, _interrupt)
     cluster = None
+    old = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        ran, seconds = 0, 0.0
         if todo:
             try:
                 cluster = connect(args.scheduler, args.workers)
             except UsageError as e:
                 print(f"{prog}: {e}", file=sys.stderr)
                 return 2
+        start_out(out, plan)
+        stage(t0, f"{spec.title}: {smp.n} samples x {len(spec.laws)} laws = {plan.n_runs} runs in {plan.n_chunks} "
+              f"chunks of {plan.chunk_size}, {args.engine} engine"
+              + (f"; resuming: {len(done)} chunks on disk, {len(todo)} to run" if args.resume else ""))
+        ran, seconds = 0, 0.0
+        if cluster is not None:
             stage(t0, f"on a {cluster.describe}")
             seconds = execute(plan, out, todo, cluster, fmus, show)
             ran = sum(len(plan.chunk_runs(i)) for i in todo)
@@ -126,10 +128,15 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
         info = {"samples": smp.n, "runs": plan.n_runs, "engine": args.engine, "ran": ran, "seconds": seconds,
                 "resumed": len(done), "cluster": cluster.describe if cluster else "(nothing left to run)"}
         figs = write_report(spec, out, info)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ChunkFailed) as e:
         from .execute import done_chunks
 
         have = len(done_chunks(out, plan))
+        if isinstance(e, ChunkFailed):
+            print(f"{prog}: {e}; {have} of {plan.n_chunks} chunks are in {out}/runs/ (fix the cause, then "
+                  f"continue with --resume)", file=sys.stderr)
+            return 1
+
         print(f"\n{prog}: interrupted; {have} of {plan.n_chunks} chunks are in {out}/runs/. "
               f"Continue with: {prog} {args.spec} --out {out} --resume", file=sys.stderr)
         return 130

@@ -36,6 +36,10 @@ FORMAT = 1  # bumped when the rows' layout changes: older results are not resume
 DEFAULT_CHUNK = {"native": 100, "fmpy": 4}  # about a second of work per chunk either way
 
 
+class ChunkFailed(RuntimeError):
+    """A chunk's task failed on every try (not a run's failure: those are rows)."""
+
+
 def fmu_hash(fmus: dict[str, bytes]) -> str:
     h = hashlib.sha256()
     for name in sorted(fmus):
@@ -110,6 +114,14 @@ class Plan:
     def run_dict(self, run: int) -> dict[str, Any]:
         s, law = divmod(run, len(self.spec.laws))
         return run_for(self.spec, self.spec.laws[law], self.samples.values[s])
+
+    @property
+    def key(self) -> str:
+        """Task keys: the same study, FMUs, engine and chunking give the same keys, anything else
+        other keys (a cluster shares results between equal keys)."""
+        m = self.manifest()
+        return hashlib.sha256(json.dumps({k: m[k] for k in ("format", "spec_sha256", "fmu_sha256", "engine", "chunk_size")},
+                                         sort_keys=True).encode()).hexdigest()[:16]
 
     def manifest(self) -> dict[str, Any]:
         return {"format": FORMAT, "spec_sha256": self.spec.sha256, "fmu_sha256": self.fmu_sha,
@@ -191,7 +203,7 @@ def done_chunks(out: Path, plan: Plan) -> set[int]:
 
 
 def prepare_out(out: Path, plan: Plan, resume: bool) -> set[int]:
-    """Check --out against --resume before any work; returns the chunks already done."""
+    """Check --out against --resume before any work, writing nothing; returns the chunks done."""
     man = out / MANIFEST
     if resume:
         if not man.exists():
@@ -205,18 +217,25 @@ def prepare_out(out: Path, plan: Plan, resume: bool) -> set[int]:
             if old.get(key) != plan.manifest()[key]:
                 raise UsageError(f"--resume: {what} differ from the study in {out} ({key} {old.get(key)!r} there, "
                                  f"{plan.manifest()[key]!r} now); resume with the same, or start a new --out")
-        for tmp in (out / RUNS_DIR).glob(".*.tmp"):
-            tmp.unlink()
         return done_chunks(out, plan)
     if man.exists():
         raise UsageError(f"--out {out}: holds a study already; continue it with --resume, or choose another --out")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty folder; choose a new or empty folder")
-    (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{MANIFEST}.tmp"
-    tmp.write_text(json.dumps(plan.manifest(), indent=1, sort_keys=True))
-    os.replace(tmp, man)
     return set()
+
+
+def start_out(out: Path, plan: Plan) -> None:
+    """The manifest first (what the rows depend on), then room for the parts; leftovers of an
+    interrupted write are removed."""
+    (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    for tmp in (out / RUNS_DIR).glob(".*.tmp"):
+        tmp.unlink()
+    man = out / MANIFEST
+    if not man.exists():
+        tmp = out / f".{MANIFEST}.tmp"
+        tmp.write_text(json.dumps(plan.manifest(), indent=1, sort_keys=True))
+        os.replace(tmp, man)
 
 
 @dataclass
@@ -242,7 +261,7 @@ def connect(scheduler: str | None, workers: int | None) -> Cluster:
     logging.getLogger("distributed").setLevel(logging.ERROR)
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as e:
             raise UsageError(f"--scheduler {scheduler}: cannot connect ({e})") from None
         n = len(client.scheduler_info().get("workers", {}))
@@ -302,12 +321,16 @@ def execute(plan: Plan, out: Path, todo: list[int], cluster: Cluster, fmus: dict
     try:
         for i in todo:
             runs = [plan.run_dict(r) for r in plan.chunk_runs(i)]
-            f = cluster.client.submit(chunk_task, ship.name, plan.engine, runs, key=f"heli2dof-{plan.spec.sha256[:12]}-{i}",
+            f = cluster.client.submit(chunk_task, ship.name, plan.engine, runs, key=f"heli2dof-{plan.key}-{i}",
                                       retries=2, pure=False)
             futures[f.key] = (i, f)
         for f in as_completed([f for _, f in futures.values()]):
             i, _ = futures[f.key]
-            write_part(out, i, chunk_table(plan, i, f.result()))
+            try:
+                rows = f.result()
+            except Exception as e:  # the task's own exception, raised again here by Dask
+                raise ChunkFailed(f"chunk {i} failed on the cluster: {type(e).__name__}: {e}") from e
+            write_part(out, i, chunk_table(plan, i, rows))
             bar.add(len(plan.chunk_runs(i)))
             if on_chunk is not None:
                 on_chunk(i)
