@@ -915,11 +915,13 @@ fn bench(reps: u32) -> Res {
             floor_per_core / (rate / cores)
         ));
     }
+    let bare = figure(&studies, "study_bare_scaling")?;
+    let scaling = figure(&studies, "study_native_scaling")?;
     md.push_str(&format!(
-        "\nScaling 1 -> 2 workers: {:.2}x. Native / fmpy (2 workers each): {:.0}x. \
+        "\nScaling 1 -> 2 workers: {scaling:.2}x (two bare processes running the engine, no Dask, on \
+         this machine: {bare:.2}x). Native / fmpy (2 workers each): {:.0}x. \
          The shipped 10 000-sample Monte Carlo (20 000 runs, S2 base, both laws), end to end on the \
          local cluster: {mc:.1} s.\n",
-        two / one,
         two / fmpy2
     ));
     md.push_str("\n## Plant accuracy per cost (S4 SRASMC voltages replayed open loop, 10 s)\n\n");

@@ -45,6 +45,18 @@ def on_cluster(workers: int, engine: str, runs: list[dict[str, Any]], chunk: int
         return len(runs) / (time.perf_counter() - t0)
 
 
+def bare(args: tuple[str, int]) -> float:
+    """Runs per second of one process running the engine alone (no Dask)."""
+    from .engines import open_engine
+
+    eng = open_engine("native", Path(args[0]))
+    runs = s1_runs(args[1])
+    eng.run_chunk(runs[:2])
+    t0 = time.perf_counter()
+    eng.run_chunk(runs)
+    return args[1] / (time.perf_counter() - t0)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m heli2dof.study.bench", description=__doc__)
     p.add_argument("--runs", type=int, default=600, help="native runs per measurement")
@@ -52,22 +64,31 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("HELI2DOF_FMU_DIR", "target/fmu")))
     p.add_argument("--mc-out", type=Path, default=Path("target/bench/study-monte_carlo"))
     p.add_argument("--no-mc", action="store_true", help="skip the 10 000-sample Monte Carlo")
+    p.add_argument("--reps", type=int, default=3, help="measurements per figure (medians are reported)")
     a = p.parse_args(argv)
-    from .engines import open_engine
     from .execute import read_fmus
 
     fmus = read_fmus(a.fmu_dir)
     runs = s1_runs(a.runs)
-    eng = open_engine("native", a.fmu_dir)
-    eng.run_chunk(runs[:2])
-    t0 = time.perf_counter()
-    eng.run_chunk(runs[:200])
-    print(f"study_native_inprocess_runs_per_s {200 / (time.perf_counter() - t0):.1f}", flush=True)
-    one = on_cluster(1, "native", runs, 50, fmus)
+    print(f"study_native_inprocess_runs_per_s {bare((str(a.fmu_dir), 300)):.1f}", flush=True)
+    # This VM's speed drifts by tens of percent from minute to minute: each figure is the median of
+    # `reps` measurements taken in turn, and each ratio the median of the ratios of neighbours.
+    import multiprocessing
+    import statistics
+
+    bare_scaling, ones, twos = [], [], []
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        for _ in range(a.reps):
+            # What this machine gives two processes that share nothing: the ceiling of any scaling.
+            alone = bare((str(a.fmu_dir), 300))
+            bare_scaling.append(sum(pool.map(bare, [(str(a.fmu_dir), 300)] * 2)) / alone)
+            ones.append(on_cluster(1, "native", runs, 50, fmus))
+            twos.append(on_cluster(2, "native", runs, 50, fmus))
+    one, two = statistics.median(ones), statistics.median(twos)
+    print(f"study_bare_scaling {statistics.median(bare_scaling):.2f}", flush=True)
     print(f"study_native_1w_runs_per_s {one:.1f}", flush=True)
-    two = on_cluster(2, "native", runs, 50, fmus)
     print(f"study_native_2w_runs_per_s {two:.1f}", flush=True)
-    print(f"study_native_scaling {two / one:.2f}", flush=True)
+    print(f"study_native_scaling {statistics.median(t / o for o, t in zip(ones, twos)):.2f}", flush=True)
     fm = on_cluster(2, "fmpy", s1_runs(a.fmpy_runs), 2, fmus)
     print(f"study_fmpy_2w_runs_per_s {fm:.2f}", flush=True)
     print(f"study_native_over_fmpy {two / fm:.0f}", flush=True)
