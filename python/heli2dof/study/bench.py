@@ -32,7 +32,9 @@ def on_cluster(workers: int, engine: str, runs: list[dict[str, Any]], chunk: int
     from .execute import FmuShipment, chunk_task
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR) as lc, Client(lc) as c:
+                      dashboard_address=None, silence_logs=logging.ERROR,
+                         # Its HTTP server (health, metrics) on a free port of 127.0.0.1, not 8787.
+                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as lc, Client(lc) as c:
         ship = FmuShipment(fmus)
         c.register_plugin(ship, name=ship.name)
         addrs = list(c.scheduler_info()["workers"])

@@ -268,7 +268,9 @@ def connect(scheduler: str | None, workers: int | None) -> Cluster:
         return Cluster(client, None, f"Dask cluster at {scheduler}", n)
     n = workers or os.cpu_count() or 1
     local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                         dashboard_address=None, silence_logs=logging.ERROR)
+                         dashboard_address=None, silence_logs=logging.ERROR,
+                         # Its HTTP server (health, metrics) on a free port of 127.0.0.1, not 8787.
+                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     return Cluster(Client(local), local, f"local Dask cluster, {n} worker process{'es' if n > 1 else ''} on 127.0.0.1", n)
 
 
