@@ -467,18 +467,22 @@ def test_a_worker_killed_mid_study_loses_nothing_and_duplicates_nothing(cluster:
 # -- interrupted and resumed ------------------------------------------------------------------
 
 def test_an_interrupted_study_resumes_with_only_the_missing_chunks(tmp_path: Path, fmu_dir: Path) -> None:
-    body = ('laws = ["srasmc"]\n[design]\nkind = "random"\nn = 400\n[[quantity]]\nparameter = "Dp"\n'
+    # 3000 runs of 3 s on one worker: several seconds of work after the fifth part appears, so
+    # that the interrupt lands in the middle of the study on a fast machine too.
+    n_runs, chunk = 3000, 6
+    n_chunks = n_runs // chunk
+    body = (f'laws = ["srasmc"]\n[design]\nkind = "random"\nn = {n_runs}\n[[quantity]]\nparameter = "Dp"\n'
             'range = [0.5, 1.5]\n')
-    spec = write_spec(tmp_path, body, scenario="S1")
+    spec = write_spec(tmp_path, body)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "heli2dof", "study", str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir),
-           "--chunk-size", "4", "--workers", "1", "--no-progress"]
+           "--chunk-size", str(chunk), "--workers", "1", "--no-progress"]
     p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     try:
         deadline = time.monotonic() + 120
         while len(list((out / "runs").glob("part-*.parquet"))) < 5 and time.monotonic() < deadline:
-            time.sleep(0.1)
+            time.sleep(0.02)
         assert p.poll() is None, "the study finished before it could be interrupted"
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
@@ -489,16 +493,16 @@ def test_an_interrupted_study_resumes_with_only_the_missing_chunks(tmp_path: Pat
     assert p.returncode == 130, err
     assert "interrupted;" in err and "--resume" in err and "Traceback" not in err
     kept = {q.name: (q.stat().st_ino, q.stat().st_mtime_ns) for q in (out / "runs").glob("part-*.parquet")}
-    assert 5 <= len(kept) < 100
+    assert 5 <= len(kept) < n_chunks
 
     r = subprocess.run([*cmd, "--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert f"resuming: {len(kept)} chunks on disk, {100 - len(kept)} to run" in r.stderr
+    assert f"resuming: {len(kept)} chunks on disk, {n_chunks - len(kept)} to run" in r.stderr
     assert f"{len(kept)} chunks were already on disk" in (out / "study.md").read_text()
     now = {q.name: (q.stat().st_ino, q.stat().st_mtime_ns) for q in (out / "runs").glob("part-*.parquet")}
     assert {k: now[k] for k in kept} == kept, "the chunks on disk were not run again"
-    assert len(now) == 100
-    assert rows_of(out)["run"] == list(range(400))
+    assert len(now) == n_chunks
+    assert rows_of(out)["run"] == list(range(n_runs))
     assert not list((out / "runs").glob(".*.tmp"))
 
 
