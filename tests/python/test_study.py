@@ -466,7 +466,14 @@ def test_a_worker_killed_mid_study_loses_nothing_and_duplicates_nothing(cluster:
 
 # -- interrupted and resumed ------------------------------------------------------------------
 
-def test_an_interrupted_study_resumes_with_only_the_missing_chunks(tmp_path: Path, fmu_dir: Path) -> None:
+def _default_sigint() -> None:
+    # A job started in the background by a non-interactive shell (as CI starts us) inherits SIGINT
+    # ignored, and Python then keeps ignoring it; the child gets the default, as in a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_study_resumes_with_only_the_missing_chunks(sig: int, tmp_path: Path, fmu_dir: Path) -> None:
     # 3000 runs of 3 s on one worker: several seconds of work after the fifth part appears, so
     # that the interrupt lands in the middle of the study on a fast machine too.
     n_runs, chunk = 3000, 6
@@ -478,13 +485,13 @@ def test_an_interrupted_study_resumes_with_only_the_missing_chunks(tmp_path: Pat
     cmd = [sys.executable, "-m", "heli2dof", "study", str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir),
            "--chunk-size", str(chunk), "--workers", "1", "--no-progress"]
     p = subprocess.Popen(cmd, cwd=tmp_path, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 120
         while len(list((out / "runs").glob("part-*.parquet"))) < 5 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert p.poll() is None, "the study finished before it could be interrupted"
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         _, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
