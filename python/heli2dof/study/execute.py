@@ -17,7 +17,7 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -276,10 +276,10 @@ def connect(scheduler: str | None, workers: int | None) -> Cluster:
 
 @dataclass
 class Progress:
+    """tqdm's bar (runs, runs/s, time left), or nothing with --no-progress."""
+
     total: int
     enabled: bool
-    done: int = 0
-    started: float = field(default_factory=time.perf_counter)
     bar: Any = None
 
     def __post_init__(self) -> None:
@@ -290,7 +290,6 @@ class Progress:
                             mininterval=0.5)
 
     def add(self, n: int) -> None:
-        self.done += n
         if self.bar is not None:
             self.bar.update(n)
 
