@@ -17,7 +17,7 @@ use heli::control::{
 use heli::plant::PlantParams;
 use heli::reference::{RefKind, RefSample, Reference};
 use heli::rig::{VelocityEstimator, VelocitySource};
-use heli::{Vec2, Vec5, at};
+use heli::{at, Vec2, Vec5};
 use serde::{Deserialize, Serialize};
 use timing::{Decision, Timing};
 
@@ -532,8 +532,8 @@ impl FmuModel for Controller {
         if me && !finite {
             return Err(format!("the adaptation rates are not finite at t = {t}"));
         }
-        if let Some(z) = &z
-            && !z.iter().all(|x| x.is_finite())
+        if z.as_ref()
+            .map_or(false, |z| !z.iter().all(|x| x.is_finite()))
         {
             return Err(format!(
                 "an event indicator is not finite at t = {t} (estimates too large: det(g_hat) overflows)"
@@ -734,10 +734,10 @@ impl FmuModel for Controller {
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, log: &mut Log) -> Result<(), String> {
-        if self.timing.active()
-            && let Some(w) = self.timing.commit(t, h, &self.last.u)
-        {
-            log.warning(w);
+        if self.timing.active() {
+            if let Some(w) = self.timing.commit(t, h, &self.last.u) {
+                log.warning(w);
+            }
         }
         let outcome = self.cfg.adapt(&mut self.est, &self.last, h, self.det_min);
         if outcome == Adaptation::Refused {

@@ -5,9 +5,9 @@
 //! point) and committed in `do_step`, so that repeated reads see the same sample and the FMU
 //! state between the two stays consistent.
 
-use heli::Vec2;
 use heli::control::ControlOutput;
 use heli::rig::{VelocityEstimator, VelocitySource};
+use heli::Vec2;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

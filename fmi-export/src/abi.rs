@@ -2,11 +2,12 @@
 //! instance under `catch_unwind` with its state checked and its failure logged.
 
 use crate::host::Status;
-use crate::instance::{CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING, Fail, Instance, Res};
+use crate::instance::{Fail, Instance, Res, CAT_CALLS, CAT_ERROR, CAT_FATAL, CAT_WARNING};
 use crate::model::{FmuModel, Interface};
 use crate::state::State;
-use std::ffi::{CStr, c_char, c_void};
-use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::ffi::CStr;
+use std::os::raw::{c_char, c_void};
+use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// Upper bound on array arguments: far above any real use, and it keeps a garbage length from
 /// turning into an out-of-bounds slice.
@@ -15,7 +16,7 @@ const MAX_ARRAY: usize = 1 << 24;
 /// # Safety
 /// `c` is NULL or a pointer the host received from this library's instantiate functions.
 pub unsafe fn instance<'a, M: FmuModel>(c: *mut c_void) -> Option<&'a mut Instance<M>> {
-    if c.is_null() || !(c as usize).is_multiple_of(std::mem::align_of::<Instance<M>>()) {
+    if c.is_null() || (c as usize) % std::mem::align_of::<Instance<M>>() != 0 {
         return None;
     }
     // SAFETY: non-null and aligned; the magic check below rejects freed and foreign instances
@@ -108,9 +109,10 @@ pub unsafe fn call<M: FmuModel>(
     f: impl FnOnce(&mut Instance<M>) -> Res,
 ) -> Status {
     // SAFETY: see `instance`.
-    let Some(inst) = (unsafe { instance::<M>(c) }) else {
+    let inst = match unsafe { instance::<M>(c) } {
+        Some(inst) => inst,
         // Nothing to log through: without a valid instance there is no logger.
-        return Status::Error;
+        None => return Status::Error,
     };
     if inst.tracing() {
         inst.log(
@@ -124,9 +126,7 @@ pub unsafe fn call<M: FmuModel>(
         );
     }
     let r = catch_unwind(AssertUnwindSafe(|| {
-        if let Some(want) = only
-            && want != inst.core.interface
-        {
+        if let Some(want) = only.filter(|w| *w != inst.core.interface) {
             return Err(Fail::refuse(format!(
                 "{fname} is a {want:?} function; this instance was instantiated for {:?}",
                 inst.core.interface

@@ -8,8 +8,8 @@
 //! with a message saying which check failed.
 
 use crate::instance::{Fail, Res};
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 const MAGIC: &[u8; 8] = b"FMI2STv\0";
 pub const FORMAT_VERSION: u32 = 1;
@@ -116,12 +116,10 @@ mod tests {
         let v: (f64, Vec<u32>) = (1.5, vec![1, 2, 3]);
         let b = encode("{g}", &v).unwrap();
         assert_eq!(decode::<(f64, Vec<u32>)>("{g}", &b).unwrap(), v);
-        assert!(
-            decode::<(f64, Vec<u32>)>("{other}", &b)
-                .unwrap_err()
-                .msg
-                .contains("belongs to FMU")
-        );
+        assert!(decode::<(f64, Vec<u32>)>("{other}", &b)
+            .unwrap_err()
+            .msg
+            .contains("belongs to FMU"));
         for cut in 0..b.len() {
             assert!(
                 decode::<(f64, Vec<u32>)>("{g}", &b[..cut]).is_err(),

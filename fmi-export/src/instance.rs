@@ -267,9 +267,7 @@ impl<M: FmuModel> Instance<M> {
         if !start.is_finite() {
             return Err(Fail::refuse(format!("startTime = {start} is not finite")));
         }
-        if let Some(s) = stop
-            && !(s.is_finite() && s >= start)
-        {
+        if let Some(s) = stop.filter(|s| !(s.is_finite() && *s >= start)) {
             return Err(Fail::refuse(format!(
                 "stopTime = {s} must be finite and >= startTime = {start}"
             )));
@@ -553,8 +551,10 @@ impl<M: FmuModel> Instance<M> {
                 "currentCommunicationPoint = {t} does not match the FMU's time {now}"
             )));
         }
-        if let Some(stop) = self.core.stop_time
-            && t + h > stop + 1e-9 * stop.abs().max(1.0)
+        if let Some(stop) = self
+            .core
+            .stop_time
+            .filter(|stop| t + h > stop + 1e-9 * stop.abs().max(1.0))
         {
             return Err(Fail::refuse(format!(
                 "a step from {t} by {h} goes past stopTime = {stop}"
@@ -706,12 +706,15 @@ impl<M: FmuModel> Instance<M> {
         }
         let n = j.knowns.len();
         for (u, o) in unknowns.iter().zip(out.iter_mut()) {
-            let Some(r) = j.unknowns.iter().position(|x| x == u) else {
-                return Err(Fail::refuse(format!(
-                    "vUnknown_ref {u} ({}) is not an unknown: the unknowns are the outputs{}",
-                    name(*u),
-                    if me { " and the state derivatives" } else { "" }
-                )));
+            let r = match j.unknowns.iter().position(|x| x == u) {
+                Some(r) => r,
+                None => {
+                    return Err(Fail::refuse(format!(
+                        "vUnknown_ref {u} ({}) is not an unknown: the unknowns are the outputs{}",
+                        name(*u),
+                        if me { " and the state derivatives" } else { "" }
+                    )))
+                }
             };
             let mut acc = 0.0;
             for (c, d) in cols.iter().zip(dk) {
@@ -950,8 +953,9 @@ impl<M: FmuModel> Instance<M> {
         let mut out: Vec<(u32, u8)> = M::VARIABLES3
             .iter()
             .filter(|v| {
-                let Some(info) = M::VARIABLES.get(v.vr as usize) else {
-                    return false;
+                let info = match M::VARIABLES.get(v.vr as usize) {
+                    Some(info) => info,
+                    None => return false,
                 };
                 match info.causality {
                     Causality::Input => true,

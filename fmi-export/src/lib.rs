@@ -12,6 +12,9 @@
 //! All `unsafe` code of the workspace is in this crate.
 
 #![allow(unsafe_code)]
+// Every unsafe operation in its own `unsafe` block with its SAFETY note, also inside `unsafe fn`
+// (the 2024 edition's rule, kept under edition 2021).
+#![deny(unsafe_op_in_unsafe_fn)]
 
 pub mod abi;
 pub mod blob;
@@ -26,7 +29,7 @@ pub mod vars;
 pub use host::{Standard, Status};
 pub use model::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log};
 pub use vars::{
-    Causality, Dependency3, Values, Var3, VarInfo, VarType, VarType3, Variability, settable_mask,
+    settable_mask, Causality, Dependency3, Values, Var3, VarInfo, VarType, VarType3, Variability,
 };
 
 /// Export both C ABIs, FMI 2.0 and FMI 3.0, for `$model` from the calling `cdylib`: one binary
@@ -49,20 +52,20 @@ macro_rules! export_fmi2 {
         #[allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
         pub mod fmi2_exports {
             use super::*;
-            use std::ffi::{c_char, c_int};
+            use std::os::raw::{c_char, c_int};
             use $crate::fmi2::ffi;
             use $crate::fmi2::types::*;
             type M = $model;
 
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
                 ffi::fmi2GetTypesPlatform()
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub extern "C" fn fmi2GetVersion() -> *const c_char {
                 ffi::fmi2GetVersion()
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetDebugLogging(
                 c: fmi2Component,
                 on: fmi2Boolean,
@@ -71,7 +74,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetDebugLogging::<M>(c, on, n, cats) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2Instantiate(
                 name: fmi2String,
                 ty: c_int,
@@ -83,11 +86,11 @@ macro_rules! export_fmi2 {
             ) -> fmi2Component {
                 unsafe { ffi::fmi2Instantiate::<M>(name, ty, guid, res, cb, visible, logging) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
                 unsafe { ffi::fmi2FreeInstance::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetupExperiment(
                 c: fmi2Component,
                 td: fmi2Boolean,
@@ -98,23 +101,23 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetupExperiment::<M>(c, td, tol, start, sd, stop) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2EnterInitializationMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2ExitInitializationMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2Terminate::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2Reset::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetReal(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -123,7 +126,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetReal::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetInteger(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -132,7 +135,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetInteger::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetBoolean(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -141,7 +144,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetBoolean::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetString(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -150,7 +153,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetString::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetReal(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -159,7 +162,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetReal::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetInteger(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -168,7 +171,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetInteger::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetBoolean(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -177,7 +180,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetBoolean::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetString(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -186,25 +189,25 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetString::<M>(c, vr, n, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetFMUstate(
                 c: fmi2Component,
                 s: *mut fmi2FMUstate,
             ) -> Status {
                 unsafe { ffi::fmi2GetFMUstate::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, s: fmi2FMUstate) -> Status {
                 unsafe { ffi::fmi2SetFMUstate::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2FreeFMUstate(
                 c: fmi2Component,
                 s: *mut fmi2FMUstate,
             ) -> Status {
                 unsafe { ffi::fmi2FreeFMUstate::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
                 c: fmi2Component,
                 s: fmi2FMUstate,
@@ -212,7 +215,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SerializedFMUstateSize::<M>(c, s, size) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SerializeFMUstate(
                 c: fmi2Component,
                 s: fmi2FMUstate,
@@ -221,7 +224,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SerializeFMUstate::<M>(c, s, buf, size) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
                 c: fmi2Component,
                 buf: *const fmi2Byte,
@@ -230,7 +233,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2DeSerializeFMUstate::<M>(c, buf, size, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
                 c: fmi2Component,
                 u: *const fmi2ValueReference,
@@ -242,7 +245,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetDirectionalDerivative::<M>(c, u, nu, k, nk, dk, du) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -252,7 +255,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetRealInputDerivatives::<M>(c, vr, n, o, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
                 c: fmi2Component,
                 vr: *const fmi2ValueReference,
@@ -262,7 +265,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetRealOutputDerivatives::<M>(c, vr, n, o, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2DoStep(
                 c: fmi2Component,
                 t: fmi2Real,
@@ -271,11 +274,11 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2DoStep::<M>(c, t, h, nsp) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2CancelStep::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetStatus(
                 c: fmi2Component,
                 k: c_int,
@@ -283,7 +286,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetStatus::<M>(c, k, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetRealStatus(
                 c: fmi2Component,
                 k: c_int,
@@ -291,7 +294,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetRealStatus::<M>(c, k, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetIntegerStatus(
                 c: fmi2Component,
                 k: c_int,
@@ -299,7 +302,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetIntegerStatus::<M>(c, k, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetBooleanStatus(
                 c: fmi2Component,
                 k: c_int,
@@ -307,7 +310,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetBooleanStatus::<M>(c, k, v) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetStringStatus(
                 c: fmi2Component,
                 k: c_int,
@@ -317,22 +320,22 @@ macro_rules! export_fmi2 {
             }
 
             // Model Exchange.
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2EnterEventMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2NewDiscreteStates(
                 c: fmi2Component,
                 e: *mut EventInfo,
             ) -> Status {
                 unsafe { ffi::fmi2NewDiscreteStates::<M>(c, e) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> Status {
                 unsafe { ffi::fmi2EnterContinuousTimeMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
                 c: fmi2Component,
                 n: fmi2Boolean,
@@ -341,11 +344,11 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2CompletedIntegratorStep::<M>(c, n, e, t) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetTime(c: fmi2Component, t: fmi2Real) -> Status {
                 unsafe { ffi::fmi2SetTime::<M>(c, t) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2SetContinuousStates(
                 c: fmi2Component,
                 x: *const fmi2Real,
@@ -353,7 +356,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2SetContinuousStates::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetDerivatives(
                 c: fmi2Component,
                 x: *mut fmi2Real,
@@ -361,7 +364,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetDerivatives::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetEventIndicators(
                 c: fmi2Component,
                 x: *mut fmi2Real,
@@ -369,7 +372,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetEventIndicators::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetContinuousStates(
                 c: fmi2Component,
                 x: *mut fmi2Real,
@@ -377,7 +380,7 @@ macro_rules! export_fmi2 {
             ) -> Status {
                 unsafe { ffi::fmi2GetContinuousStates::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
                 c: fmi2Component,
                 x: *mut fmi2Real,

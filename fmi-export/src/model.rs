@@ -1,8 +1,8 @@
 //! What an FMU crate implements: the model behind the generic layer.
 
 use crate::vars::{Dependency3, Values, Var3, VarInfo};
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 /// Messages a model wants logged; the layer forwards them through the host's logger after the
 /// call returns (so model code never touches FFI).
@@ -148,5 +148,5 @@ pub trait FmuModel: Clone + Serialize + DeserializeOwned + 'static {
     /// `fmi2DoStep`: advance from `t` to `t + h` with the inputs held. `calculate` has run for
     /// the current inputs just before.
     fn do_step(&mut self, values: &mut Values, t: f64, h: f64, log: &mut Log)
-    -> Result<(), String>;
+        -> Result<(), String>;
 }

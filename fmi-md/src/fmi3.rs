@@ -8,7 +8,7 @@
 //! A scalar keeps its FMI 2.0 value reference; an array takes the reference of its first element
 //! and spans the next ones, so one value table serves both standards.
 
-use crate::{Kind, ModelDescription, guid};
+use crate::{guid, Kind, ModelDescription};
 use std::fmt::Write as _;
 
 pub const TOKEN_PLACEHOLDER: &str = "@TOKEN@";
@@ -147,8 +147,9 @@ fn vr3_of(vars3: &[Var3], index: usize) -> Option<u32> {
 /// kinds agree.
 fn structure(src: &Source, vars3: &[Var3], section: &str) -> Result<Dependencies, String> {
     let mut out: Dependencies = Vec::new();
-    let Some(ms) = src.child("ModelStructure") else {
-        return Ok(out);
+    let ms = match src.child("ModelStructure") {
+        Some(ms) => ms,
+        None => return Ok(out),
     };
     for u in ms
         .children()
@@ -288,8 +289,9 @@ pub fn generate(source: &str, md: &ModelDescription) -> Result<Fmi3, String> {
         .filter(|c| c.has_tag_name("SimpleType"))
     {
         let name = st.attribute("name").unwrap_or_default();
-        let Some(el) = st.children().find(|c| c.is_element()) else {
-            continue;
+        let el = match st.children().find(|c| c.is_element()) {
+            Some(el) => el,
+            None => continue,
         };
         match el.tag_name().name() {
             "Real" => {

@@ -301,7 +301,7 @@ pub fn parse_rendered(text: &str) -> Result<ModelDescription, String> {
 pub fn build_script(model_identifier: &str) {
     let dir = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_default();
     let path = format!("{dir}/../modelDescription/{model_identifier}.xml");
-    println!("cargo::rerun-if-changed={path}");
+    println!("cargo:rerun-if-changed={path}");
     let generated = std::fs::read_to_string(&path)
         .map_err(|e| format!("{path}: {e}"))
         .and_then(|src| {
@@ -315,7 +315,11 @@ pub fn build_script(model_identifier: &str) {
         .and_then(|code| std::fs::write(&out, code).map_err(|e| format!("{}: {e}", out.display())))
     {
         Ok(()) => {}
-        Err(e) => println!("cargo::error={path}: {e}"),
+        // cargo shows a failed build script's stderr; `cargo::error` would need cargo 1.84.
+        Err(e) => {
+            eprintln!("error: {path}: {e}");
+            std::process::exit(1);
+        }
     }
 }
 
@@ -714,26 +718,22 @@ mod fmi3_tests {
         assert_eq!((w.vr, w.len, w.dims.clone()), (51, 10, vec![5, 2]));
         let g = f.variables.iter().find(|v| v.name == "g_hat").unwrap();
         assert_eq!((g.vr, g.len, g.dims.clone()), (61, 4, vec![2, 2]));
-        assert!(
-            f.variables
-                .iter()
-                .any(|v| v.name == "der_W_hat" && v.len == 10)
-        );
+        assert!(f
+            .variables
+            .iter()
+            .any(|v| v.name == "der_W_hat" && v.len == 10));
         // Gamma1_1..5 are not a matrix: they stay scalars.
-        assert!(
-            f.variables
-                .iter()
-                .any(|v| v.name == "Gamma1_3" && v.len == 1)
-        );
+        assert!(f
+            .variables
+            .iter()
+            .any(|v| v.name == "Gamma1_3" && v.len == 1));
         assert_eq!(f.event_indicators.len(), 4);
-        assert!(
-            f.xml
-                .contains("<Dimension start=\"5\"/><Dimension start=\"2\"/>")
-        );
-        assert!(
-            f.xml
-                .contains(&format!("instantiationToken=\"{}\"", f.token))
-        );
+        assert!(f
+            .xml
+            .contains("<Dimension start=\"5\"/><Dimension start=\"2\"/>"));
+        assert!(f
+            .xml
+            .contains(&format!("instantiationToken=\"{}\"", f.token)));
         // Every derivative names its state by FMI 3.0 value reference.
         assert!(f.xml.contains("name=\"der_W_hat\" valueReference=\"72\""));
         assert!(f.xml.contains("derivative=\"51\""));

@@ -2,11 +2,11 @@
 //! coupled by the project's masters. It is the performance floor of `cargo xtask bench` and the
 //! bit-exact reference of the import tests.
 
-use crate::Vec2;
 use crate::control::{ControlOutput, ControllerConfig, Estimates, Measurement};
-use crate::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
+use crate::integrator::{advance, Method, PlantState, SineDisturbance, StepInputs};
 use crate::plant::PlantParams;
 use crate::reference::Reference;
+use crate::Vec2;
 
 /// One closed-loop run's setting.
 #[derive(Debug, Clone, Copy)]
@@ -56,7 +56,10 @@ pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<(
             .output(&est, &m, &s.reference.at(fmu_time))
             .ok()?;
         record(&Sample { state, out });
-        let Some(&next) = grid.get(k + 1) else { break };
+        let next = match grid.get(k + 1) {
+            Some(&next) => next,
+            None => break,
+        };
         let h = next - t;
         s.controller.adapt(&mut est, &out, h, det_min);
         let (u, _) = crate::plant::saturate(&out.u, &s.v_max_plant);

@@ -9,7 +9,7 @@
 use crate::control::{
     ControlError, ControlOutput, ControllerConfig, Estimates, GLaw, Law, Measurement,
 };
-use crate::plant::{Coefficients, phi};
+use crate::plant::{phi, Coefficients};
 use crate::reference::RefSample;
 use crate::{Mat2, Mat5x2, Vec2};
 use nalgebra::SMatrix;

@@ -1,6 +1,6 @@
 //! Conventional SMC, eq. (4), and the smooth robust adaptive SMC (SRASMC), eq. (11).
 
-use crate::plant::{PlantParams, f0, g0, phi, saturate, w_matrix};
+use crate::plant::{f0, g0, phi, saturate, w_matrix, PlantParams};
 use crate::reference::RefSample;
 use crate::{Mat2, Mat5x2, Vec2, Vec5};
 use serde::{Deserialize, Serialize};

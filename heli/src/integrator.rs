@@ -1,8 +1,8 @@
 //! Integration of eq. (1) over one communication step with the inputs held (zero-order hold).
 
-use crate::Vec2;
 use crate::plant::{Coefficients, PlantParams};
 use crate::rig::{Actuator, PitchStop};
+use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// Plant state `[theta, psi, dtheta, dpsi]` split into angles and rates.

@@ -5,8 +5,8 @@
 //! Every effect has an "off" setting (the default) under which the code paths that use it are
 //! skipped entirely, so the paper's ideal model is computed with the same arithmetic as before.
 
-use crate::Vec2;
 use crate::integrator::PlantState;
+use crate::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// The shortest motor lag time constant [s] accepted (other than 0, no lag).
@@ -106,7 +106,11 @@ impl Actuator {
     pub fn effective(&self, w: &Vec2) -> Vec2 {
         let one = |v: f64, b: f64| {
             if b > 0.0 {
-                if v.abs() <= b { 0.0 } else { v - b.copysign(v) }
+                if v.abs() <= b {
+                    0.0
+                } else {
+                    v - b.copysign(v)
+                }
             } else {
                 v
             }

@@ -11,10 +11,10 @@
 #![deny(unsafe_code)]
 
 use fmi_export::{Ctx, FmuModel, Jacobian, Log, Values};
-use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance, advance_rig};
+use heli::integrator::{advance, advance_rig, Method, PlantState, SineDisturbance, StepInputs};
 use heli::plant::{Coefficients, PlantParams};
 use heli::rig::{Actuator, Encoder, Noise, PitchStop};
-use heli::{Vec2, at};
+use heli::{at, Vec2};
 use serde::{Deserialize, Serialize};
 
 pub mod md {
@@ -342,7 +342,10 @@ impl FmuModel for Plant {
             if act.tau.y > 0.0 { w.y } else { u.y },
         );
         let slope = act.effective_slope(&source);
-        let unclamped = |k: usize| raw.get(k).is_some_and(|r| r.abs() <= at(&act.v_max, k, 0));
+        let unclamped = |k: usize| {
+            raw.get(k)
+                .map_or(false, |r| r.abs() <= at(&act.v_max, k, 0))
+        };
         let n = KNOWNS.len();
         let mut data = vec![0.0; UNKNOWNS.len() * n];
         let mut put = |row: usize, col: usize, x: f64| {

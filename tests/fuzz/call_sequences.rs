@@ -10,7 +10,7 @@
 //! `proptest-regressions/`, which is the corpus replayed first on every run.
 
 use proptest::prelude::*;
-use std::ffi::{c_char, c_int, c_void};
+use std::os::raw::{c_char, c_int, c_void};
 
 pub type Comp = *mut c_void;
 
@@ -191,7 +191,7 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
     };
     let guid = std::ffi::CString::new(api.guid).map_err(|e| e.to_string())?;
     // Every third sequence (by length) runs a Model Exchange instance.
-    let me = ops.len().is_multiple_of(3) && api.n_states > 0;
+    let me = ops.len() % 3 == 0 && api.n_states > 0;
     // SAFETY of everything below: the FMU's own exported functions, called with valid pointers
     // (or deliberately NULL ones the API must refuse).
     #[allow(unsafe_code)]
@@ -210,7 +210,7 @@ pub fn run(api: &Api, ops: &[Op]) -> Result<Reached, String> {
         }
         let mut t = 0.0;
         let mut states: Vec<*mut c_void> = Vec::new();
-        if me || ops.len().is_multiple_of(2) {
+        if me || ops.len() % 2 == 0 {
             // Half the co-simulation sequences start from StepComplete, so stepping paths get
             // exercised; the Model Exchange ones start in Continuous-Time Mode.
             (api.setup)(c, 0, 0.0, 0.0, 0, 0.0);
@@ -422,8 +422,10 @@ pub fn coverage(api: &Api, n_vars: u32) -> Reached {
     let strat = proptest::collection::vec(op(n_vars), 1..120);
     let mut total = Reached::default();
     for _ in 0..200 {
-        if let Ok(tree) = strat.new_tree(&mut runner)
-            && let Ok(r) = run(api, &tree.current())
+        if let Some(r) = strat
+            .new_tree(&mut runner)
+            .ok()
+            .and_then(|tree| run(api, &tree.current()).ok())
         {
             total.steps += r.steps;
             total.restores += r.restores;

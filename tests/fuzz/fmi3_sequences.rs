@@ -74,7 +74,7 @@ pub fn fuzz_cases() -> u32 {
 macro_rules! fuzz_fmi3_tests {
     ($krate:ident) => {
         use $krate::fmi3_exports as x;
-        use std::ffi::c_void;
+        use std::os::raw::c_void;
 
         fn ok(s: fmi_export::Status) -> bool {
             use fmi_export::Status::*;
@@ -89,7 +89,7 @@ macro_rules! fuzz_fmi3_tests {
         fn run3(ops: &[Op3]) -> Result<usize, String> {
             use fmi_export::Status;
             let token = std::ffi::CString::new($krate::md::INSTANTIATION_TOKEN).map_err(|e| e.to_string())?;
-            let me = ops.len().is_multiple_of(2);
+            let me = ops.len() % 2 == 0;
             let n = $krate::md::STATES.len();
             let nz = $krate::md::EVENT_INDICATORS;
             let mut evaluated = 0;

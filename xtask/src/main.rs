@@ -11,6 +11,7 @@ use std::time::Instant;
 
 #[path = "../../cosim/src/cli.rs"]
 mod cosim_cli;
+mod msrv;
 
 /// What xtask installs, said once here and printed by `cargo xtask setup --help` and the README.
 const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
@@ -38,8 +39,14 @@ enum Cmd {
     /// .venv with the pinned Python requirements and the heli2dof package (editable), and the
     /// heli2dof_native extension built from our crates with maturin
     Setup,
-    /// Build both FMUs (release) and package them deterministically into target/fmu/
-    Fmus,
+    /// Build both FMUs (release) for Linux and Windows and package them deterministically into
+    /// target/fmu/ (FMI 2.0) and target/fmu/fmi3/ (FMI 3.0)
+    Fmus {
+        /// The platforms to build (default: Linux, and Windows where Debian's Rust 1.63 and
+        /// mingw-w64 are installed)
+        #[arg(long, value_delimiter = ',', value_name = "linux,windows")]
+        platforms: Option<Vec<Platform>>,
+    },
     /// The whole test suite, in stages: set-up, fmt, clippy, FMUs, native runner, Rust tests,
     /// pyflakes, pytest; ends with one summary line. Extra arguments go to pytest
     Test {
@@ -409,6 +416,11 @@ fn setup(with_test_tools: bool) -> Res {
     if with_test_tools {
         ensure_debian_packages(&DEBIAN_FOR_TESTS)?;
     }
+    // Another distribution has no such packages: say so and go on; the FMU build then says
+    // what the Windows binaries lack.
+    if let Err(Failure::Msg(e)) = ensure_debian_packages(&msrv::DEBIAN_PACKAGES) {
+        eprintln!("xtask: the Windows toolchain could not be installed: {e}");
+    }
     ensure_venv()?;
     ensure_native_extension()
 }
@@ -437,7 +449,44 @@ fn zip_bytes(mut entries: Vec<(String, Vec<u8>)>) -> Res<Vec<u8>> {
     Ok(zw.finish().map_err(|e| e.to_string())?.into_inner())
 }
 
-fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
+/// The platforms an FMU carries a binary for.
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+enum Platform {
+    /// x86-64 Linux, built with the current toolchain
+    Linux,
+    /// x86-64 Windows, built with Debian's Rust 1.63 and mingw-w64 (see xtask/src/msrv.rs)
+    Windows,
+}
+
+/// Where a platform's binary lives in an FMU: FMI 2.0 and FMI 3.0 names, and the file suffix.
+fn platform_dirs(p: Platform) -> (&'static str, &'static str, &'static str) {
+    match p {
+        Platform::Linux => ("linux64", "x86_64-linux", "so"),
+        Platform::Windows => ("win64", "x86_64-windows", "dll"),
+    }
+}
+
+/// The built binaries, per platform: the directory holding `lib<id>.so` or `<id>.dll`.
+struct Built(Vec<(Platform, PathBuf)>);
+
+impl Built {
+    fn binaries(&self, id: &str, fmi3: bool) -> Res<Vec<(String, Vec<u8>)>> {
+        let mut out = Vec::new();
+        for (p, dir) in &self.0 {
+            let (dir2, dir3, ext) = platform_dirs(*p);
+            let file = match p {
+                Platform::Linux => dir.join(format!("lib{}.so", id.to_lowercase())),
+                Platform::Windows => dir.join(format!("{}.dll", id.to_lowercase())),
+            };
+            let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+            let dir = if fmi3 { dir3 } else { dir2 };
+            out.push((format!("binaries/{dir}/{id}.{ext}"), bytes));
+        }
+        Ok(out)
+    }
+}
+
+fn package(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
     let md_dir = root().join("modelDescription");
     let src =
         std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
@@ -445,31 +494,23 @@ fn package(id: &str, out_dir: &Path) -> Res<PathBuf> {
     let md = fmi_md::parse(&src)?;
     let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html")))
         .map_err(|e| e.to_string())?;
-    let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
-    let binary = std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))?;
     let mut entries = vec![
         ("modelDescription.xml".to_owned(), xml.into_bytes()),
-        (format!("binaries/linux64/{id}.so"), binary),
         (
             "documentation/index.html".to_owned(),
             fmi_md::documentation_html(&md, &equations, None).into_bytes(),
         ),
     ];
-    let win = root().join(format!(
-        "target/x86_64-pc-windows-gnu/release/{}.dll",
-        id.to_lowercase()
-    ));
-    if let Ok(dll) = std::fs::read(&win) {
-        entries.push((format!("binaries/win64/{id}.dll"), dll));
-    }
+    entries.extend(built.binaries(id, false)?);
     let path = out_dir.join(format!("{id}.fmu"));
     write_atomic(&path, &zip_bytes(entries)?)?;
     Ok(path)
 }
 
-/// The FMI 3.0 FMU: the model description generated from the same source, the same binary (it
-/// exports both ABIs) under the FMI 3.0 platform tuple, the documentation and the terminals.
-fn package_fmi3(id: &str, out_dir: &Path) -> Res<PathBuf> {
+/// The FMI 3.0 FMU: the model description generated from the same source, the same binaries
+/// (each exports both ABIs) under the FMI 3.0 platform tuples, the documentation and the
+/// terminals.
+fn package_fmi3(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
     let md_dir = root().join("modelDescription");
     let src =
         std::fs::read_to_string(md_dir.join(format!("{id}.xml"))).map_err(|e| e.to_string())?;
@@ -480,41 +521,78 @@ fn package_fmi3(id: &str, out_dir: &Path) -> Res<PathBuf> {
     let terminals = md_dir.join(format!("{id}.terminalsAndIcons.xml"));
     let terminals =
         std::fs::read(&terminals).map_err(|e| format!("{}: {e}", terminals.display()))?;
-    let so = root().join(format!("target/release/lib{}.so", id.to_lowercase()));
-    let binary = std::fs::read(&so).map_err(|e| format!("{}: {e}", so.display()))?;
     let doc = fmi_md::documentation_html(&md, &equations, Some(&f3));
-    let entries = vec![
+    let mut entries = vec![
         ("modelDescription.xml".to_owned(), f3.xml.into_bytes()),
-        (format!("binaries/x86_64-linux/{id}.so"), binary),
         ("documentation/index.html".to_owned(), doc.into_bytes()),
         (
             "terminalsAndIcons/terminalsAndIcons.xml".to_owned(),
             terminals,
         ),
     ];
+    entries.extend(built.binaries(id, true)?);
     let path = out_dir.join(format!("{id}.fmu"));
     write_atomic(&path, &zip_bytes(entries)?)?;
     Ok(path)
 }
 
-fn fmus() -> Res {
-    let mut c = cargo();
-    c.args(["build", "--release"]);
-    for (krate, _) in FMUS {
-        c.args(["-p", krate]);
+/// Which platforms to build: those asked for, or by default every platform this machine can
+/// build for (saying in one line what it cannot, and why). `required` (the results, the test
+/// suite) refuses to go on without Windows.
+fn chosen_platforms(asked: Option<&[Platform]>, required: bool) -> Res<Vec<Platform>> {
+    let missing = msrv::missing();
+    match (asked, missing) {
+        (Some(p), Some(why)) if p.contains(&Platform::Windows) => Err(format!(
+            "--platforms windows: the Windows build needs {why}; `cargo xtask setup` installs them on Debian"
+        )
+        .into()),
+        (Some(p), _) => Ok(p.to_vec()),
+        (None, None) => Ok(vec![Platform::Linux, Platform::Windows]),
+        (None, Some(why)) if required => Err(format!(
+            "the FMUs must carry Windows binaries here, which needs {why}; `cargo xtask setup` installs them on Debian"
+        )
+        .into()),
+        (None, Some(why)) => {
+            eprintln!("xtask: building Linux-only FMUs: the Windows build needs {why}");
+            Ok(vec![Platform::Linux])
+        }
     }
-    run(&mut c)?;
+}
+
+fn fmus_for(platforms: &[Platform]) -> Res {
+    let mut built = Vec::new();
+    for p in platforms {
+        match p {
+            Platform::Linux => {
+                let mut c = cargo();
+                c.args(["build", "--release"]);
+                for (krate, _) in FMUS {
+                    c.args(["-p", krate]);
+                }
+                run(&mut c)?;
+                built.push((*p, root().join("target/release")));
+            }
+            Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS)?)),
+        }
+    }
+    let built = Built(built);
     let out = root().join("target/fmu");
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
     let out3 = out.join("fmi3");
     std::fs::create_dir_all(&out3).map_err(|e| e.to_string())?;
+    let names: Vec<String> = platforms.iter().map(|p| format!("{p:?}")).collect();
     for (_, id) in FMUS {
-        let p = package(id, &out)?;
-        eprintln!("xtask: wrote {}", p.display());
-        let p = package_fmi3(id, &out3)?;
-        eprintln!("xtask: wrote {}", p.display());
+        let p = package(id, &out, &built)?;
+        eprintln!("xtask: wrote {} ({})", p.display(), names.join(", "));
+        let p = package_fmi3(id, &out3, &built)?;
+        eprintln!("xtask: wrote {} ({})", p.display(), names.join(", "));
     }
     Ok(())
+}
+
+/// Every FMU with every platform: what the results and the tests are made of.
+fn fmus() -> Res {
+    fmus_for(&chosen_platforms(None, true)?)
 }
 
 /// The venv's Python on the heli2dof package; run in the caller's directory, so that relative
@@ -956,7 +1034,9 @@ fn main() -> ExitCode {
     };
     let r = match cli.cmd {
         Cmd::Setup => setup(true),
-        Cmd::Fmus => fmus(),
+        Cmd::Fmus { platforms } => {
+            chosen_platforms(platforms.as_deref(), false).and_then(|p| fmus_for(&p))
+        }
         Cmd::Test { pytest } => test(&pytest),
         Cmd::Scenarios { args } => scenarios(&args),
         Cmd::Study { args } => study(&args),

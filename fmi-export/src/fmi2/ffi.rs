@@ -9,8 +9,9 @@ use crate::host::{LogSink, Standard};
 use crate::instance::{Fail, Instance, Res};
 use crate::model::{FmuModel, Interface};
 use crate::state;
-use std::ffi::{CStr, c_char, c_int};
-use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::ffi::CStr;
+use std::os::raw::{c_char, c_int};
+use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// The host's fmi2CallbackLogger: the message travels as the argument of "%s", never as the
 /// format string.
@@ -21,8 +22,9 @@ struct Fmi2Sink {
 
 impl LogSink for Fmi2Sink {
     fn emit(&self, status: Status, category: &CStr, message: &CStr) {
-        let Some(logger) = self.callbacks.logger else {
-            return;
+        let logger = match self.callbacks.logger {
+            Some(logger) => logger,
+            None => return,
         };
         // SAFETY: the logger was supplied by the host at instantiation for this purpose; every
         // pointer passed is a valid NUL-terminated string that outlives the call.
@@ -32,7 +34,7 @@ impl LogSink for Fmi2Sink {
                 self.name.as_ptr(),
                 status,
                 category.as_ptr(),
-                c"%s".as_ptr(),
+                b"%s\0".as_ptr().cast(),
                 message.as_ptr(),
             );
         }
@@ -59,11 +61,11 @@ unsafe fn call_for<M: FmuModel>(
 }
 
 pub fn fmi2GetTypesPlatform() -> *const c_char {
-    c"default".as_ptr()
+    b"default\0".as_ptr().cast()
 }
 
 pub fn fmi2GetVersion() -> *const c_char {
-    c"2.0".as_ptr()
+    b"2.0\0".as_ptr().cast()
 }
 
 /// Log through a callback structure before any instance exists (instantiation errors).
@@ -82,8 +84,8 @@ unsafe fn log_early(cb: *const CallbackFunctions, name: &str, msg: &str) {
                 cb.component_environment,
                 n.as_ptr(),
                 Status::Error,
-                c"logStatusError".as_ptr(),
-                c"%s".as_ptr(),
+                b"logStatusError\0".as_ptr().cast(),
+                b"%s\0".as_ptr().cast(),
                 t.as_ptr(),
             );
         }

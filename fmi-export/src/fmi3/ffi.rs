@@ -14,8 +14,9 @@ use crate::host::{LogSink, Standard};
 use crate::instance::{Fail, Instance, Res};
 use crate::model::{FmuModel, Interface};
 use crate::state;
-use std::ffi::{CStr, c_char};
-use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::ffi::CStr;
+use std::os::raw::c_char;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 
 const CS: Option<Interface> = Some(Interface::CoSimulation);
 const ME: Option<Interface> = Some(Interface::ModelExchange);
@@ -67,14 +68,14 @@ unsafe fn call<M: FmuModel>(
 }
 
 pub fn fmi3GetVersion() -> *const c_char {
-    c"3.0".as_ptr()
+    b"3.0\0".as_ptr().cast()
 }
 
 fn early_log(log: Option<LogMessage>, env: fmi3InstanceEnvironment, msg: &str) {
     let sink = Fmi3Sink { env, log };
     sink.emit(
         Status::Error,
-        c"logStatusError",
+        &crate::instance::cstring("logStatusError"),
         &crate::instance::cstring(msg),
     );
 }

@@ -8,7 +8,7 @@ pub mod types;
 #[macro_export]
 macro_rules! __fmi3_no_variables {
     ($m:ty; get $name:ident, $t:ty, $ty:literal) => {
-        #[unsafe(no_mangle)]
+        #[no_mangle]
         pub unsafe extern "C" fn $name(
             c: fmi3Instance,
             vr: *const fmi3ValueReference,
@@ -20,7 +20,7 @@ macro_rules! __fmi3_no_variables {
         }
     };
     ($m:ty; set $name:ident, $t:ty, $ty:literal) => {
-        #[unsafe(no_mangle)]
+        #[no_mangle]
         pub unsafe extern "C" fn $name(
             c: fmi3Instance,
             vr: *const fmi3ValueReference,
@@ -41,27 +41,27 @@ macro_rules! export_fmi3 {
         #[allow(unsafe_code, non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
         pub mod fmi3_exports {
             use super::*;
-            use std::ffi::c_char;
+            use std::os::raw::c_char;
             use $crate::fmi3::ffi;
             use $crate::fmi3::types::*;
             type M = $model;
 
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub extern "C" fn fmi3GetVersion() -> *const c_char {
                 ffi::fmi3GetVersion()
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetDebugLogging(c: fmi3Instance, on: fmi3Boolean, n: usize, cats: *const fmi3String) -> Status {
                 unsafe { ffi::fmi3SetDebugLogging::<M>(c, on, n, cats) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3InstantiateModelExchange(
                 name: fmi3String, token: fmi3String, res: fmi3String, visible: fmi3Boolean, logging: fmi3Boolean,
                 env: fmi3InstanceEnvironment, log: Option<LogMessage>,
             ) -> fmi3Instance {
                 unsafe { ffi::fmi3InstantiateModelExchange::<M>(name, token, res, visible, logging, env, log) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
                 name: fmi3String, token: fmi3String, res: fmi3String, visible: fmi3Boolean, logging: fmi3Boolean,
                 event_mode: fmi3Boolean, early: fmi3Boolean, req: *const fmi3ValueReference, nreq: usize,
@@ -69,7 +69,7 @@ macro_rules! export_fmi3 {
             ) -> fmi3Instance {
                 unsafe { ffi::fmi3InstantiateCoSimulation::<M>(name, token, res, visible, logging, event_mode, early, req, nreq, env, log, upd) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
                 name: fmi3String, token: fmi3String, res: fmi3String, visible: fmi3Boolean, logging: fmi3Boolean,
                 env: fmi3InstanceEnvironment, log: Option<LogMessage>, clock: Option<ClockUpdate>,
@@ -77,59 +77,59 @@ macro_rules! export_fmi3 {
             ) -> fmi3Instance {
                 unsafe { ffi::fmi3InstantiateScheduledExecution::<M>(name, token, res, visible, logging, env, log, clock, lock, unlock) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
                 unsafe { ffi::fmi3FreeInstance::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EnterInitializationMode(c: fmi3Instance, td: fmi3Boolean, tol: fmi3Float64, start: fmi3Float64, sd: fmi3Boolean, stop: fmi3Float64) -> Status {
                 unsafe { ffi::fmi3EnterInitializationMode::<M>(c, td, tol, start, sd, stop) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3ExitInitializationMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3EnterEventMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3Terminate(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3Terminate::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3Reset(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3Reset::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetFloat64(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *mut fmi3Float64, nv: usize) -> Status {
                 unsafe { ffi::fmi3GetFloat64::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetFloat64(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *const fmi3Float64, nv: usize) -> Status {
                 unsafe { ffi::fmi3SetFloat64::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetInt32(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *mut fmi3Int32, nv: usize) -> Status {
                 unsafe { ffi::fmi3GetInt32::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetInt32(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *const fmi3Int32, nv: usize) -> Status {
                 unsafe { ffi::fmi3SetInt32::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetInt64(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *mut fmi3Int64, nv: usize) -> Status {
                 unsafe { ffi::fmi3GetInt64::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetInt64(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *const fmi3Int64, nv: usize) -> Status {
                 unsafe { ffi::fmi3SetInt64::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetBoolean(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *mut fmi3Boolean, nv: usize) -> Status {
                 unsafe { ffi::fmi3GetBoolean::<M>(c, vr, nvr, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetBoolean(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, v: *const fmi3Boolean, nv: usize) -> Status {
                 unsafe { ffi::fmi3SetBoolean::<M>(c, vr, nvr, v, nv) }
             }
@@ -149,163 +149,163 @@ macro_rules! export_fmi3 {
             $crate::__fmi3_no_variables!(M; set fmi3SetUInt64, fmi3UInt64, "UInt64");
             $crate::__fmi3_no_variables!(M; get fmi3GetString, fmi3String, "String");
             $crate::__fmi3_no_variables!(M; set fmi3SetString, fmi3String, "String");
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetBinary(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, _sizes: *mut usize, _v: *mut fmi3Binary, _nv: usize) -> Status {
                 unsafe { ffi::no_variables::<M>(c, "fmi3GetBinary", "Binary", false, vr, nvr) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetBinary(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, _sizes: *const usize, _v: *const fmi3Binary, _nv: usize) -> Status {
                 unsafe { ffi::no_variables::<M>(c, "fmi3SetBinary", "Binary", true, vr, nvr) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetClock(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _v: *mut fmi3Clock) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3GetClock") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetClock(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _v: *const fmi3Clock) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3SetClock") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetIntervalDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _i: *mut fmi3Float64, _q: *mut i32) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3GetIntervalDecimal") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetIntervalFraction(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _n: *mut fmi3UInt64, _r: *mut fmi3UInt64, _q: *mut i32) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3GetIntervalFraction") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetShiftDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _s: *mut fmi3Float64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3GetShiftDecimal") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetShiftFraction(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _n: *mut fmi3UInt64, _r: *mut fmi3UInt64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3GetShiftFraction") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetIntervalDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _i: *const fmi3Float64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3SetIntervalDecimal") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetIntervalFraction(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _n: *const fmi3UInt64, _r: *const fmi3UInt64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3SetIntervalFraction") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetShiftDecimal(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _s: *const fmi3Float64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3SetShiftDecimal") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetShiftFraction(c: fmi3Instance, _vr: *const fmi3ValueReference, _nvr: usize, _n: *const fmi3UInt64, _r: *const fmi3UInt64) -> Status {
                 unsafe { ffi::clocks::<M>(c, "fmi3SetShiftFraction") }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(c: fmi3Instance, vr: fmi3ValueReference, n: *mut usize) -> Status {
                 unsafe { ffi::fmi3GetNumberOfVariableDependencies::<M>(c, vr, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetVariableDependencies(c: fmi3Instance, d: fmi3ValueReference, e0: *mut usize, ind: *mut fmi3ValueReference, e1: *mut usize, k: *mut i32, n: usize) -> Status {
                 unsafe { ffi::fmi3GetVariableDependencies::<M>(c, d, e0, ind, e1, k, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetFMUState(c: fmi3Instance, s: *mut fmi3FMUState) -> Status {
                 unsafe { ffi::fmi3GetFMUState::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetFMUState(c: fmi3Instance, s: fmi3FMUState) -> Status {
                 unsafe { ffi::fmi3SetFMUState::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3FreeFMUState(c: fmi3Instance, s: *mut fmi3FMUState) -> Status {
                 unsafe { ffi::fmi3FreeFMUState::<M>(c, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SerializedFMUStateSize(c: fmi3Instance, s: fmi3FMUState, size: *mut usize) -> Status {
                 unsafe { ffi::fmi3SerializedFMUStateSize::<M>(c, s, size) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SerializeFMUState(c: fmi3Instance, s: fmi3FMUState, buf: *mut fmi3Byte, size: usize) -> Status {
                 unsafe { ffi::fmi3SerializeFMUState::<M>(c, s, buf, size) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3DeserializeFMUState(c: fmi3Instance, buf: *const fmi3Byte, size: usize, s: *mut fmi3FMUState) -> Status {
                 unsafe { ffi::fmi3DeserializeFMUState::<M>(c, buf, size, s) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetDirectionalDerivative(c: fmi3Instance, u: *const fmi3ValueReference, nu: usize, k: *const fmi3ValueReference, nk: usize, seed: *const fmi3Float64, ns: usize, sens: *mut fmi3Float64, nsens: usize) -> Status {
                 unsafe { ffi::fmi3GetDirectionalDerivative::<M>(c, u, nu, k, nk, seed, ns, sens, nsens) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetAdjointDerivative(c: fmi3Instance, u: *const fmi3ValueReference, nu: usize, k: *const fmi3ValueReference, nk: usize, seed: *const fmi3Float64, ns: usize, sens: *mut fmi3Float64, nsens: usize) -> Status {
                 unsafe { ffi::fmi3GetAdjointDerivative::<M>(c, u, nu, k, nk, seed, ns, sens, nsens) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EnterConfigurationMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3EnterConfigurationMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3ExitConfigurationMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3ExitConfigurationMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EvaluateDiscreteStates(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3EvaluateDiscreteStates::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3UpdateDiscreteStates(c: fmi3Instance, a: *mut fmi3Boolean, b: *mut fmi3Boolean, d: *mut fmi3Boolean, e: *mut fmi3Boolean, f: *mut fmi3Boolean, t: *mut fmi3Float64) -> Status {
                 unsafe { ffi::fmi3UpdateDiscreteStates::<M>(c, a, b, d, e, f, t) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3EnterContinuousTimeMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3CompletedIntegratorStep(c: fmi3Instance, n: fmi3Boolean, e: *mut fmi3Boolean, t: *mut fmi3Boolean) -> Status {
                 unsafe { ffi::fmi3CompletedIntegratorStep::<M>(c, n, e, t) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetTime(c: fmi3Instance, t: fmi3Float64) -> Status {
                 unsafe { ffi::fmi3SetTime::<M>(c, t) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3SetContinuousStates(c: fmi3Instance, x: *const fmi3Float64, n: usize) -> Status {
                 unsafe { ffi::fmi3SetContinuousStates::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(c: fmi3Instance, x: *mut fmi3Float64, n: usize) -> Status {
                 unsafe { ffi::fmi3GetContinuousStateDerivatives::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetEventIndicators(c: fmi3Instance, x: *mut fmi3Float64, n: usize) -> Status {
                 unsafe { ffi::fmi3GetEventIndicators::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetContinuousStates(c: fmi3Instance, x: *mut fmi3Float64, n: usize) -> Status {
                 unsafe { ffi::fmi3GetContinuousStates::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(c: fmi3Instance, x: *mut fmi3Float64, n: usize) -> Status {
                 unsafe { ffi::fmi3GetNominalsOfContinuousStates::<M>(c, x, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(c: fmi3Instance, n: *mut usize) -> Status {
                 unsafe { ffi::fmi3GetNumberOfEventIndicators::<M>(c, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(c: fmi3Instance, n: *mut usize) -> Status {
                 unsafe { ffi::fmi3GetNumberOfContinuousStates::<M>(c, n) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> Status {
                 unsafe { ffi::fmi3EnterStepMode::<M>(c) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3GetOutputDerivatives(c: fmi3Instance, vr: *const fmi3ValueReference, nvr: usize, o: *const fmi3Int32, v: *mut fmi3Float64, nv: usize) -> Status {
                 unsafe { ffi::fmi3GetOutputDerivatives::<M>(c, vr, nvr, o, v, nv) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3DoStep(c: fmi3Instance, t: fmi3Float64, h: fmi3Float64, n: fmi3Boolean, e: *mut fmi3Boolean, term: *mut fmi3Boolean, early: *mut fmi3Boolean, last: *mut fmi3Float64) -> Status {
                 unsafe { ffi::fmi3DoStep::<M>(c, t, h, n, e, term, early, last) }
             }
-            #[unsafe(no_mangle)]
+            #[no_mangle]
             pub unsafe extern "C" fn fmi3ActivateModelPartition(c: fmi3Instance, clock: fmi3ValueReference, t: fmi3Float64) -> Status {
                 unsafe { ffi::fmi3ActivateModelPartition::<M>(c, clock, t) }
             }
