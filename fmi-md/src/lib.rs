@@ -87,6 +87,32 @@ pub fn guid(source: &str) -> String {
     )
 }
 
+/// Declare the platforms an FMU carries binaries for, in the model description's place for
+/// tool-specific data: FMI 2.0 `VendorAnnotations` before `<ModelVariables>`, FMI 3.0
+/// `Annotations` at the end. The GUID and token stay those of the source: the binaries' own.
+pub fn with_platforms(xml: &str, fmi3: bool, platforms: &[&str]) -> Result<String, String> {
+    let list: String = platforms
+        .iter()
+        .map(|p| format!("<Platform name=\"{}\"/>", esc(p)))
+        .collect();
+    let block = if fmi3 {
+        format!(
+            "  <Annotations>\n    <Annotation type=\"heli2dof-fmus\"><Platforms>{list}</Platforms></Annotation>\n  </Annotations>\n"
+        )
+    } else {
+        format!(
+            "  <VendorAnnotations>\n    <Tool name=\"heli2dof-fmus\"><Platforms>{list}</Platforms></Tool>\n  </VendorAnnotations>\n"
+        )
+    };
+    let at = if fmi3 {
+        xml.rfind("</fmiModelDescription>")
+    } else {
+        xml.find("  <ModelVariables>")
+    }
+    .ok_or("the model description has no <ModelVariables> or end tag")?;
+    Ok(format!("{}{block}{}", &xml[..at], &xml[at..]))
+}
+
 /// The modelDescription.xml that goes into the FMU: the source with its GUID filled in.
 pub fn rendered(source: &str) -> Result<String, String> {
     if source.matches(GUID_PLACEHOLDER).count() != 1 {
@@ -529,11 +555,12 @@ pub fn documentation_html(
     md: &ModelDescription,
     equations_html: &str,
     fmi3: Option<&fmi3::Fmi3>,
+    platforms: &[&str],
 ) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>{ident}. FMI {version} {interfaces}, binaries for {platform}.</p>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{id}</title>\n<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}}code,pre{{background:#f4f4f4}}</style></head><body>\n<h1>{id}</h1>\n<p>{desc}</p>\n<p>{ident}. FMI {version} {interfaces}.</p>\n<p>Platforms (binaries inside): {platform}.</p>\n",
         id = esc(&md.model_identifier),
         desc = esc(&md.description),
         ident = match fmi3 {
@@ -541,11 +568,11 @@ pub fn documentation_html(
             Some(f) => format!("instantiationToken <code>{}</code>", esc(&f.token)),
         },
         version = if fmi3.is_some() { "3.0" } else { "2.0" },
-        platform = if fmi3.is_some() {
-            "x86_64-linux"
-        } else {
-            "linux64"
-        },
+        platform = platforms
+            .iter()
+            .map(|p| format!("<code>{}</code>", esc(p)))
+            .collect::<Vec<_>>()
+            .join(", "),
         interfaces = if md.states.is_empty() {
             "Co-Simulation"
         } else {

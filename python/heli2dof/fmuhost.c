@@ -315,9 +315,11 @@ static int restore_state(Slot *s, const char *file) {
 
 static int run_line(int argc, char **argv) {
     const char *c = argv[0];
-    /* loop, time and timestep start with a count, every other command with its slot */
-    int counted = !strcmp(c, "loop") || !strcmp(c, "time") || !strcmp(c, "timestep");
-    Slot *s = counted ? (argc > 3 ? slot(argv[3]) : NULL) : (argc > 1 ? slot(argv[1]) : NULL);
+    /* time and timestep name their slot third, loop none; every other command first */
+    int counted = !strcmp(c, "time") || !strcmp(c, "timestep");
+    Slot *s = !strcmp(c, "loop") ? NULL
+              : counted          ? (argc > 3 ? slot(argv[3]) : NULL)
+                                 : (argc > 1 ? slot(argv[1]) : NULL);
     int st = 0, k;
     if (!strcmp(c, "load")) {
         s->version = atoi(argv[2]);

@@ -87,9 +87,10 @@ def test_fmi3_archive_layout(fmu_dir: Path) -> None:
             names = z.namelist()
             assert names == sorted(names)
             assert set(names) == {"modelDescription.xml", "documentation/index.html", f"binaries/x86_64-linux/{model}.so",
-                                  "terminalsAndIcons/terminalsAndIcons.xml"}
+                                  f"binaries/x86_64-windows/{model}.dll", "terminalsAndIcons/terminalsAndIcons.xml"}
             assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in z.infolist())
             binary = z.read(f"binaries/x86_64-linux/{model}.so")
+            dll = z.read(f"binaries/x86_64-windows/{model}.dll")
             doc = z.read("documentation/index.html").decode()
             token = read_model_description(str(fmu_dir / "fmi3" / f"{model}.fmu")).guid
             assert f"instantiationToken <code>{token}</code>. FMI 3.0" in doc
@@ -97,6 +98,7 @@ def test_fmi3_archive_layout(fmu_dir: Path) -> None:
         # The same binary as the FMI 2.0 FMU.
         with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as z2:
             assert binary == z2.read(f"binaries/linux64/{model}.so")
+            assert dll == z2.read(f"binaries/win64/{model}.dll")
 
 
 def test_archive_layout_is_deterministic_and_documented(fmu: Path) -> None:

@@ -470,6 +470,17 @@ fn platform_dirs(p: Platform) -> (&'static str, &'static str, &'static str) {
 struct Built(Vec<(Platform, PathBuf)>);
 
 impl Built {
+    /// The platforms' folder names under `binaries/`.
+    fn names(&self, fmi3: bool) -> Vec<&'static str> {
+        self.0
+            .iter()
+            .map(|(p, _)| {
+                let (d2, d3, _) = platform_dirs(*p);
+                if fmi3 { d3 } else { d2 }
+            })
+            .collect()
+    }
+
     fn binaries(&self, id: &str, fmi3: bool) -> Res<Vec<(String, Vec<u8>)>> {
         let mut out = Vec::new();
         for (p, dir) in &self.0 {
@@ -494,11 +505,13 @@ fn package(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
     let md = fmi_md::parse(&src)?;
     let equations = std::fs::read_to_string(md_dir.join(format!("{id}.equations.html")))
         .map_err(|e| e.to_string())?;
+    let platforms = built.names(false);
+    let xml = fmi_md::with_platforms(&xml, false, &platforms)?;
     let mut entries = vec![
         ("modelDescription.xml".to_owned(), xml.into_bytes()),
         (
             "documentation/index.html".to_owned(),
-            fmi_md::documentation_html(&md, &equations, None).into_bytes(),
+            fmi_md::documentation_html(&md, &equations, None, &platforms).into_bytes(),
         ),
     ];
     entries.extend(built.binaries(id, false)?);
@@ -521,9 +534,11 @@ fn package_fmi3(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
     let terminals = md_dir.join(format!("{id}.terminalsAndIcons.xml"));
     let terminals =
         std::fs::read(&terminals).map_err(|e| format!("{}: {e}", terminals.display()))?;
-    let doc = fmi_md::documentation_html(&md, &equations, Some(&f3));
+    let platforms = built.names(true);
+    let doc = fmi_md::documentation_html(&md, &equations, Some(&f3), &platforms);
+    let xml = fmi_md::with_platforms(&f3.xml, true, &platforms)?;
     let mut entries = vec![
-        ("modelDescription.xml".to_owned(), f3.xml.into_bytes()),
+        ("modelDescription.xml".to_owned(), xml.into_bytes()),
         ("documentation/index.html".to_owned(), doc.into_bytes()),
         (
             "terminalsAndIcons/terminalsAndIcons.xml".to_owned(),
