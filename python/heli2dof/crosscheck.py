@@ -2,8 +2,11 @@
 cross-check importer (fmpy's `python -m fmpy.cross_check --simulate`, or any tool vendor's) can
 replay each FMU alone and compare:
 
-    crosscheck/fmus/2.0/cs/linux64/<tool>/<version>/<model>/
+    crosscheck/fmus/2.0/cs/{linux64,win64}/<tool>/<version>/<model>/
         <model>.fmu  <model>_in.csv  <model>_ref.csv  <model>_ref.opt  ReadMe.txt
+
+The win64 set is the same FMU and the same inputs, its `_ref.csv` recorded through the FMU's
+Windows binary (our C host, compiled with mingw-w64, under wine).
 
 The rules, and how they are met:
 - The FMU runs at its *default* start values: the set is recorded from a closed loop of both FMUs
@@ -28,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import host as hostmod
 from .config import RunSpec
 from .cosim import CONTROLLER_ID, PLANT_ID, RunResult, simulate
 from .fmu import Slave
@@ -42,7 +46,7 @@ OUTPUTS = {
 }
 
 README = """{id}: reference results for importer testing (FMI Cross-Check layout)
-Recorded by the Heli2DOF FMUs' own co-simulation master: both FMUs coupled, every parameter at
+Recorded by the Heli2DOF FMUs' own co-simulation master{how}: both FMUs coupled, every parameter at
 its default start value (the paper's scenario 1 with SRASMC), fixed step {h:g} s, {stop:g} s.
 {id}_in.csv   every input of the FMU at each communication point (held over the step)
 {id}_ref.csv  the outputs at each communication point, read at the end of the step that
@@ -54,8 +58,12 @@ get the outputs (row k+1).
 """
 
 
-def model_dir(root: Path, fmu_id: str, version: str) -> Path:
-    return root / "fmus" / "2.0" / "cs" / "linux64" / TOOL / version / fmu_id
+PLATFORMS = ("linux64", "win64")
+HOW = {"linux64": "", "win64": ";\n{id}_ref.csv replayed through the Windows binary (win64) under wine"}
+
+
+def model_dir(root: Path, fmu_id: str, version: str, platform: str = "linux64") -> Path:
+    return root / "fmus" / "2.0" / "cs" / platform / TOOL / version / fmu_id
 
 
 def defaults_run(fmu_dir: Path) -> RunResult:
@@ -81,8 +89,30 @@ def reference_outputs(fmu_path: Path, in_names: list[str], inp: np.ndarray, out_
     return ref
 
 
+def host_outputs(h: hostmod.Host, fmu_path: Path, in_names: list[str], inp: np.ndarray, out_names: list[str]) -> np.ndarray:
+    """`reference_outputs` through the FMU's Windows binary, driven by our C host under wine."""
+    f = hostmod.Fmu(fmu_path)
+    try:
+        in_vr = [f.vr(n) for n in in_names]
+        outs = "get 0 r " + " ".join(str(f.vr(n)) for n in out_names)
+        lines = [f"load 0 2 BIN:{f.binary('windows')}", f"inst 0 cs crosscheck {f.token}",
+                 f"init 0 0 {hostmod.real(float(inp[-1, 0]))}", "exitinit 0", outs]
+        for k in range(len(inp) - 1):
+            lines.append("set 0 r " + " ".join(f"{vr}={hostmod.real(v)}" for vr, v in zip(in_vr, inp[k, 1:])))
+            lines.append(f"step 0 {hostmod.real(inp[k, 0])} {hostmod.real(inp[k + 1, 0] - inp[k, 0])}")
+            lines.append(outs)
+        got = h.run("windows", "\n".join(lines))
+    finally:
+        f.close()
+    bad = [ln for ln in got if ln.split()[0] in ("set", "step", "get", "init", "exitinit") and ln.split()[1] != "0"]
+    if bad or got[:2] != ["load 0", "inst ok"]:
+        raise hostmod.HostError(f"{fmu_path.name} under wine: {(bad or got[:2])[0]}")
+    return np.array([[hostmod.unreal(w) for w in ln.split()[2:]] for ln in got if ln.startswith("get ")])
+
+
 def write(st: Staging, fmu_dir: Path) -> None:
-    """The set for both FMUs under `crosscheck/` of the staging folder."""
+    """The sets for both FMUs and both platforms under `crosscheck/` of the staging folder."""
+    h = hostmod.Host(hostmod.build(hostmod.work_dir()), hostmod.work_dir() / "wineprefix")
     r = defaults_run(fmu_dir)
     c = r.columns
     n = len(c["time"])
@@ -90,18 +120,23 @@ def write(st: Staging, fmu_dir: Path) -> None:
         with Slave(fmu_dir / f"{fmu_id}.fmu", "crosscheck") as s:
             inputs = [v.name for v in s.md.modelVariables if v.causality == "input"]
             version = s.md.version or "0"
-        rel = model_dir(Path("crosscheck"), fmu_id, version)
         # Inputs the master does not drive are at their start value, 0, throughout.
         ins = {"time": c["time"], **{k: c[k] if k in c else np.zeros(n) for k in inputs}}
-        write_csv(st.path(str(rel / f"{fmu_id}_in.csv")), ins, ["time", *inputs], quoted=True)
         inp = np.column_stack([ins[k] for k in ["time", *inputs]])
-        ref = reference_outputs(fmu_dir / f"{fmu_id}.fmu", inputs, inp, OUTPUTS[fmu_id])
-        outs = {"time": c["time"], **{k: ref[:, i] for i, k in enumerate(OUTPUTS[fmu_id])}}
-        write_csv(st.path(str(rel / f"{fmu_id}_ref.csv")), outs, ["time", *OUTPUTS[fmu_id]], quoted=True)
-        st.path(str(rel / f"{fmu_id}_ref.opt")).write_text(
-            f"StartTime, 0.0\nStopTime, {STOP_TIME!r}\nStepSize, {STEP!r}\nRelTol, 1e-10\n")
-        st.path(str(rel / "ReadMe.txt")).write_text(README.format(id=fmu_id, h=STEP, stop=STOP_TIME))
-        shutil.copyfile(fmu_dir / f"{fmu_id}.fmu", st.path(str(rel / f"{fmu_id}.fmu")))
+        for platform in PLATFORMS:
+            rel = model_dir(Path("crosscheck"), fmu_id, version, platform)
+            write_csv(st.path(str(rel / f"{fmu_id}_in.csv")), ins, ["time", *inputs], quoted=True)
+            if platform == "linux64":
+                ref = reference_outputs(fmu_dir / f"{fmu_id}.fmu", inputs, inp, OUTPUTS[fmu_id])
+            else:
+                ref = host_outputs(h, fmu_dir / f"{fmu_id}.fmu", inputs, inp, OUTPUTS[fmu_id])
+            outs = {"time": c["time"], **{k: ref[:, i] for i, k in enumerate(OUTPUTS[fmu_id])}}
+            write_csv(st.path(str(rel / f"{fmu_id}_ref.csv")), outs, ["time", *OUTPUTS[fmu_id]], quoted=True)
+            st.path(str(rel / f"{fmu_id}_ref.opt")).write_text(
+                f"StartTime, 0.0\nStopTime, {STOP_TIME!r}\nStepSize, {STEP!r}\nRelTol, 1e-10\n")
+            st.path(str(rel / "ReadMe.txt")).write_text(
+                README.format(id=fmu_id, h=STEP, stop=STOP_TIME, how=HOW[platform].format(id=fmu_id)))
+            shutil.copyfile(fmu_dir / f"{fmu_id}.fmu", st.path(str(rel / f"{fmu_id}.fmu")))
 
 
 def replay(fmu_path: Path, folder: Path) -> float:

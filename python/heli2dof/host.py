@@ -34,6 +34,13 @@ class HostError(RuntimeError):
     """The host could not be built or run (a missing compiler or wine, a crashed host)."""
 
 
+def work_dir() -> Path:
+    """Where the hosts are built and wine keeps its prefix between runs
+    (`$HELI2DOF_HOST_DIR`, default a folder in the system's temporary directory). Its wineserver
+    exits by itself a few seconds after the last wine process."""
+    return Path(os.environ.get("HELI2DOF_HOST_DIR", Path(tempfile.gettempdir()) / "heli2dof-host"))
+
+
 def real(x: float) -> str:
     """A real as the script writes it: the bits of the double."""
     return "x" + struct.pack(">d", float(x)).hex()
@@ -183,8 +190,8 @@ class Host:
 
 
 def open_host(work: Path) -> Iterator[Host]:
-    """A host built into `work`, its wineserver stopped at the end (a generator for
-    `contextlib.contextmanager` and pytest fixtures alike)."""
+    """A host built into `work` with a wine prefix of its own there, whose wineserver is
+    stopped at the end (a generator, for pytest fixtures and `contextlib.contextmanager`)."""
     h = Host(build(work), work / "wineprefix")
     try:
         yield h

@@ -10,10 +10,12 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
 from heli2dof import crosscheck, sspmaster
+from heli2dof.output import read_csv
 
 SIGNALS = ["theta", "psi", "dtheta", "dpsi", "Vp", "Vy", "d_theta", "d_psi"]
 
@@ -111,16 +113,33 @@ def test_our_ssp_master_refuses_a_bad_parameter_set_in_one_line(results: Path, t
     assert not (tmp_path / "x.csv").exists()
 
 
-def model_dirs(results: Path) -> list[Path]:
-    return sorted((results / "crosscheck" / "fmus" / "2.0" / "cs" / "linux64").glob("*/*/*"))
+def model_dirs(results: Path, platform: str = "linux64") -> list[Path]:
+    return sorted((results / "crosscheck" / "fmus" / "2.0" / "cs" / platform).glob("*/*/*"))
 
 
-def test_cross_check_set_passes_fmpys_repository_validator(results: Path) -> None:
-    dirs = model_dirs(results)
+@pytest.mark.parametrize("platform", ["linux64", "win64"])
+def test_cross_check_set_passes_fmpys_repository_validator(results: Path, platform: str) -> None:
+    dirs = model_dirs(results, platform)
     assert [d.name for d in dirs] == ["Heli2DofController", "Heli2DofPlant"]
     for d in dirs:
         assert validate_test_fmu(str(d)) == [], d
         assert (d / "ReadMe.txt").is_file() and (d / f"{d.name}.fmu").is_file()
+
+
+def test_the_win64_set_is_recorded_through_the_windows_binary(results: Path) -> None:
+    """The same FMU and inputs as the linux64 set; the references recorded under wine agree
+    with the Linux ones to the last bits (a different compiler and maths library)."""
+    worst = 0.0
+    for lin, win in zip(model_dirs(results), model_dirs(results, "win64")):
+        assert (lin / f"{lin.name}.fmu").read_bytes() == (win / f"{win.name}.fmu").read_bytes()
+        assert (lin / f"{lin.name}_in.csv").read_text() == (win / f"{win.name}_in.csv").read_text()
+        assert "under wine" in (win / "ReadMe.txt").read_text()
+        _, a = read_csv(lin / f"{lin.name}_ref.csv")
+        _, b = read_csv(win / f"{win.name}_ref.csv")
+        assert a.shape == b.shape == (1001, len(crosscheck.OUTPUTS[lin.name]) + 1)
+        worst = max(worst, float(np.max(np.abs(a - b))))
+    print(f"largest |linux64 - win64| reference difference: {worst:.3g}")
+    assert worst <= 1e-12
 
 
 def test_cross_check_set_passes_fmpys_cross_check_simulation(results: Path, tmp_path: Path) -> None:
@@ -131,7 +150,8 @@ def test_cross_check_set_passes_fmpys_cross_check_simulation(results: Path, tmp_
     assert p.returncode == 0, p.stderr
     html = (tmp_path / "report.html").read_text()
     rows = html.split("<tr><td>")[1:]
-    assert len(rows) == 2
+    # Both sets: fmpy runs the FMU's Linux binary against the win64 references too.
+    assert len(rows) == 4
     for row in rows:
         assert 'label-success">100 %<' in row, row[:200]
         assert "label-danger" not in row
