@@ -75,6 +75,9 @@ typedef struct {
     int me;
     void *inst;
     void *state;
+    /* resolved once at load: the calls the loops and timings make (a lookup per call would
+     * cost more than the call) */
+    void *get_real, *set_real, *do_step;
 } Slot;
 
 static Slot slots[SLOTS];
@@ -202,23 +205,27 @@ static int get_values(Slot *s, char type, int n, const unsigned *vr) {
 }
 
 static int do_step(Slot *s, double t, double h) {
-    if (s->version == 2) return FN2(s, fmi2DoStep)(s->inst, t, h, fmi2True);
+    if (s->version == 2) return ((fmi2DoStepTYPE *)s->do_step)(s->inst, t, h, fmi2True);
     {
         bool ev = false, term = false, early = false;
         double last = 0;
-        return FN3(s, fmi3DoStep)(s->inst, t, h, true, &ev, &term, &early, &last);
+        return ((fmi3DoStepTYPE *)s->do_step)(s->inst, t, h, true, &ev, &term, &early, &last);
     }
 }
 
-static int get_real1(Slot *s, unsigned vr, double *v) {
-    if (s->version == 2) return FN2(s, fmi2GetReal)(s->inst, &vr, 1, v);
-    return FN3(s, fmi3GetFloat64)(s->inst, &vr, 1, v, 1);
+static int get_reals(Slot *s, const unsigned *vr, int n, double *v) {
+    if (s->version == 2) return ((fmi2GetRealTYPE *)s->get_real)(s->inst, vr, n, v);
+    return ((fmi3GetFloat64TYPE *)s->get_real)(s->inst, vr, n, v, n);
 }
 
-static int set_real1(Slot *s, unsigned vr, double v) {
-    if (s->version == 2) return FN2(s, fmi2SetReal)(s->inst, &vr, 1, &v);
-    return FN3(s, fmi3SetFloat64)(s->inst, &vr, 1, &v, 1);
+static int set_reals(Slot *s, const unsigned *vr, int n, const double *v) {
+    if (s->version == 2) return ((fmi2SetRealTYPE *)s->set_real)(s->inst, vr, n, v);
+    return ((fmi3SetFloat64TYPE *)s->set_real)(s->inst, vr, n, v, n);
 }
+
+static int get_real1(Slot *s, unsigned vr, double *v) { return get_reals(s, &vr, 1, v); }
+
+static int set_real1(Slot *s, unsigned vr, double v) { return set_reals(s, &vr, 1, &v); }
 
 /* The wires in order: each source value read, then written to its destination. */
 static int couple(void) {
@@ -325,6 +332,11 @@ static int run_line(int argc, char **argv) {
         s->version = atoi(argv[2]);
         s->lib = lib_open(argv[3]);
         printf("load %d\n", s->lib ? 0 : 9);
+        if (s->lib) {
+            s->get_real = sym(s, s->version == 2 ? "fmi2GetReal" : "fmi3GetFloat64");
+            s->set_real = sym(s, s->version == 2 ? "fmi2SetReal" : "fmi3SetFloat64");
+            s->do_step = sym(s, s->version == 2 ? "fmi2DoStep" : "fmi3DoStep");
+        }
         return 0;
     }
     if (!strcmp(c, "inst")) {
@@ -497,12 +509,10 @@ static int run_line(int argc, char **argv) {
         double h = parse_real(argv[2]), vals[MAXV], t0;
         unsigned vr[MAXV];
         for (k = 0; k < nv; k++) vr[k] = (unsigned)atoi(argv[4 + k]);
-        if (s->version == 2) st = FN2(s, fmi2GetReal)(s->inst, vr, nv, vals);
-        else st = FN3(s, fmi3GetFloat64)(s->inst, vr, nv, vals, nv);
+        st = get_reals(s, vr, nv, vals);
         t0 = now_ns();
         for (k = 0; k < n && st <= 1; k++) {
-            if (s->version == 2) st = FN2(s, fmi2SetReal)(s->inst, vr, nv, vals);
-            else st = FN3(s, fmi3SetFloat64)(s->inst, vr, nv, vals, nv);
+            st = set_reals(s, vr, nv, vals);
             if (st <= 1) st = do_step(s, k * h, h);
         }
         printf("timestep %d %.1f\n", st, (now_ns() - t0) / n);

@@ -158,20 +158,21 @@ class Host:
     def env(self) -> dict[str, str]:
         return {**os.environ, "WINEPREFIX": str(self.prefix), "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
 
+    def resolve(self, platform: str, script: str) -> str:
+        """The script with its BIN:<path> and FILE:<path> words in the platform's form."""
+        lines = []
+        for line in script.splitlines():
+            words = [self.path(platform, Path(w.split(":", 1)[1])) if w.startswith(("BIN:", "FILE:")) else w
+                     for w in line.split()]
+            lines.append(" ".join(words))
+        return "\n".join(lines) + "\n"
+
     def run(self, platform: str, script: str, timeout: float = 600) -> list[str]:
         """The transcript of `script` (BIN:<path> words are the binaries, FILE:<path> words
         files, both written in the platform's form)."""
-        words = []
-        for line in script.splitlines():
-            out = []
-            for w in line.split():
-                if w.startswith(("BIN:", "FILE:")):
-                    w = self.path(platform, Path(w.split(":", 1)[1]))
-                out.append(w)
-            words.append(" ".join(out))
         with tempfile.TemporaryDirectory() as d:
             f = Path(d) / "script.txt"
-            f.write_text("\n".join(words) + "\n")
+            f.write_text(self.resolve(platform, script))
             if platform == "windows":
                 if not WINE.exists():
                     raise HostError(f"{WINE} is missing (Debian package wine64; cargo xtask setup installs it)")

@@ -912,6 +912,17 @@ fn bench(reps: u32) -> Res {
         "study throughput on Dask (native, fmpy) and the 10 000-sample Monte Carlo",
         || bench_output(python(&["-m", "heli2dof.study.bench"]).current_dir(root())),
     )?;
+    let windows = st.run(
+        "the Windows DLL under wine beside the Linux binaries (our C host)",
+        || {
+            let msrv_linux = msrv::build(msrv::LINUX)?;
+            bench_output(
+                python(&["-m", "heli2dof.hostbench", "--reps", &reps, "--msrv-linux"])
+                    .arg(msrv_linux)
+                    .current_dir(root()),
+            )
+        },
+    )?;
     let (fmpy, nat, floor) = (
         figure(&py, "fmpy_suite_ms")?,
         figure(&native, "native_suite_ms")?,
@@ -1017,6 +1028,13 @@ fn bench(reps: u32) -> Res {
          local cluster: {mc:.1} s.\n",
         two / fmpy2
     ));
+    md.push_str("\n## Windows DLL under wine, beside the Linux binaries\n\n");
+    md.extend(
+        windows
+            .lines()
+            .filter(|l| l.starts_with('|'))
+            .map(|l| format!("{l}\n")),
+    );
     md.push_str("\n## Plant accuracy per cost (S4 SRASMC voltages replayed open loop, 10 s)\n\n");
     md.push_str(&accuracy);
     let path = root().join("target/bench/summary.md");

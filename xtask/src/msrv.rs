@@ -25,8 +25,18 @@ const CRATES: [&str; 5] = [
     "controller-fmu",
 ];
 pub const WINDOWS: &str = "x86_64-pc-windows-gnu";
-const DEBIAN_CARGO: &str = "/usr/bin/cargo";
-const DEBIAN_RUSTC: &str = "/usr/bin/rustc";
+/// The same crates for Linux with Rust 1.63: the benchmarks tell the compiler's share of the
+/// Windows DLL's time from the platform's with it.
+pub const LINUX: &str = "x86_64-unknown-linux-gnu";
+/// Debian's cargo 1.65 and rustc 1.63; `HELI2DOF_MSRV_CARGO` / `HELI2DOF_MSRV_RUSTC` point
+/// elsewhere (another install of that toolchain).
+fn debian_cargo() -> String {
+    std::env::var("HELI2DOF_MSRV_CARGO").unwrap_or_else(|_| "/usr/bin/cargo".into())
+}
+
+fn debian_rustc() -> String {
+    std::env::var("HELI2DOF_MSRV_RUSTC").unwrap_or_else(|_| "/usr/bin/rustc".into())
+}
 const MINGW_GCC: &str = "x86_64-w64-mingw32-gcc";
 /// What the Windows build needs from Debian, said once (setup installs it, the README lists it).
 pub const DEBIAN_PACKAGES: [&str; 5] = [
@@ -52,17 +62,19 @@ pub fn missing() -> Option<String> {
             .is_ok_and(|o| o.status.success())
     };
     let mut lacking = Vec::new();
-    if !have(DEBIAN_RUSTC) {
-        lacking.push("rustc 1.63 at /usr/bin/rustc (Debian package rustc)");
+    let (rustc, cargo) = (debian_rustc(), debian_cargo());
+    if !have(&rustc) {
+        lacking.push(format!("rustc 1.63 at {rustc} (Debian package rustc)"));
     }
-    if !have(DEBIAN_CARGO) {
-        lacking.push("cargo at /usr/bin/cargo (Debian package cargo)");
+    if !have(&cargo) {
+        lacking.push(format!("cargo at {cargo} (Debian package cargo)"));
     }
     if !std_dir.exists() {
-        lacking.push("its Windows standard library (Debian package libstd-rust-dev-windows)");
+        lacking
+            .push("its Windows standard library (Debian package libstd-rust-dev-windows)".into());
     }
     if !on_path(MINGW_GCC) {
-        lacking.push("the mingw-w64 linker (Debian package gcc-mingw-w64-x86-64)");
+        lacking.push("the mingw-w64 linker (Debian package gcc-mingw-w64-x86-64)".into());
     }
     if lacking.is_empty() {
         None
@@ -256,11 +268,11 @@ pub fn build(target: &str) -> Res<PathBuf> {
     let ws = stage()?;
     resolve_and_vendor(&ws)?;
     let target_dir = msrv_dir().join("target");
-    let mut c = Command::new(DEBIAN_CARGO);
+    let mut c = Command::new(debian_cargo());
     c.current_dir(&ws)
         // Debian's cargo must drive Debian's rustc (cargo 1.95 cannot drive rustc 1.63, and
         // rustup's rustc has no Windows standard library here).
-        .env("RUSTC", DEBIAN_RUSTC)
+        .env("RUSTC", debian_rustc())
         .env_remove("RUSTC_WRAPPER")
         .env_remove("CARGO")
         .env("CARGO_TARGET_DIR", &target_dir)
