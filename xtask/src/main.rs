@@ -23,8 +23,10 @@ const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
     about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `study`, `cosim`, `test`, \
              `bench` and `setup` first install what they need (idempotently): a Python virtual \
              environment .venv with the pinned python/requirements.txt, the heli2dof package and the \
-             heli2dof_native extension (built from native-py/ with maturin); `test`, `bench` and \
-             `setup` also the Debian packages libclang-dev, valgrind and gcc.",
+             heli2dof_native extension (built from native-py/ with maturin), and the Debian \
+             packages of the Windows build (rustc, cargo, libstd-rust-dev-windows, \
+             gcc-mingw-w64-x86-64, wine64); `test`, `bench` and `setup` also the Debian packages \
+             libclang-dev, valgrind and gcc.",
     disable_help_subcommand = true,
     arg_required_else_help = true
 )]
@@ -35,9 +37,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Install everything: Debian packages libclang-dev, valgrind, gcc (apt-get, only if missing),
-    /// .venv with the pinned Python requirements and the heli2dof package (editable), and the
-    /// heli2dof_native extension built from our crates with maturin
+    /// Install everything: Debian packages libclang-dev, valgrind, gcc, and for the Windows
+    /// binaries rustc, cargo, libstd-rust-dev-windows, gcc-mingw-w64-x86-64, wine64 (apt-get, only
+    /// if missing), .venv with the pinned Python requirements and the heli2dof package
+    /// (editable), and the heli2dof_native extension built from our crates with maturin
     Setup,
     /// Build both FMUs (release) for Linux and Windows and package them deterministically into
     /// target/fmu/ (FMI 2.0) and target/fmu/fmi3/ (FMI 3.0)
