@@ -135,3 +135,33 @@ def test_xtask_help_describes_every_command_without_building() -> None:
         assert f"  {cmd} " in r.stdout
     r = subprocess.run(["cargo", "xtask", "cosim", "--help"], capture_output=True, text=True, cwd=ROOT, timeout=600)
     assert r.returncode == 0 and "accuracy" in r.stdout and "build" not in r.stderr.lower()
+
+
+def test_cargo_xtask_says_when_it_waits_for_the_build_lock(tmp_path: Path) -> None:
+    """While another cargo command holds the build directory's lock, `cargo xtask` says that it
+    is waiting (cargo's own line), instead of sitting silent."""
+    import fcntl
+    import threading
+    import time
+    lock = ROOT / "target" / "debug" / ".cargo-lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        p = subprocess.Popen(["cargo", "xtask", "--help"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        said: list[str] = []
+        # A reader thread, so that a silent cargo cannot hang the test: it waits 60 s at most.
+        reader = threading.Thread(target=lambda: said.extend(iter(p.stderr.readline, "")), daemon=True)  # type: ignore[union-attr]
+        reader.start()
+        try:
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and "Blocking" not in "".join(said):
+                time.sleep(0.2)
+            assert "Blocking waiting for file lock" in "".join(said), said
+        finally:
+            fcntl.flock(held, fcntl.LOCK_UN)
+            try:
+                p.wait(timeout=120)
+            finally:
+                if p.poll() is None:
+                    p.kill()
+    assert p.returncode == 0

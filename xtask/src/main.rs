@@ -380,7 +380,8 @@ fn ensure_native_extension() -> Res {
     let _ = std::fs::remove_dir_all(&wheels);
     eprintln!("xtask: building the heli2dof_native extension (maturin, release)");
     run(Command::new(root().join(".venv/bin/maturin"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
+        // Not --quiet: cargo's line per crate is the only sign of life in a build of minutes.
+        .args(["build", "--release", "--manifest-path"])
         .arg(root().join("native-py/Cargo.toml"))
         .arg("--out")
         .arg(&wheels)
