@@ -23,7 +23,7 @@ PAPER_RUN_S = 10.0
 class Claim:
     text: str
     measured: str
-    verdict: str  # "reproduces" | "does not reproduce" | "partly" | "not evaluated"
+    verdict: str  # "reproduces" | "does not reproduce" | "not evaluated"
     why: str = ""
 
 
@@ -50,20 +50,27 @@ def _uncovered(m: dict[tuple[str, str], dict[str, Any]], keys: list[tuple[str, s
 
 def evaluate(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec] | None = None) -> list[Claim]:
     """`m[(scenario, law)]` holds the metrics of the paper's main runs, `specs` their settings
-    (explanations speak of what the runs actually had)."""
-    claims = [_claim(m, specs or {}, text, keys, judge) for text, keys, judge in _CLAIMS]
-    return [c for c in claims if c is not None]
+    (explanations speak of what the runs actually had). Every claim is in the list: one whose
+    runs are not all in the job, or are too short, is "not evaluated", with the reason."""
+    return [_claim(m, specs or {}, text, keys, judge) for text, keys, judge in _CLAIMS]
 
 
 def _claim(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], text: str,
-           keys: list[tuple[str, str]], judge: Any) -> Claim | None:
+           keys: list[tuple[str, str]], judge: Any) -> Claim:
     have = [k for k in keys if k in m]
-    if not have:
-        return None
-    why = _uncovered(m, have)
-    if why:
+    missing = [k for k in keys if k not in m]
+    reasons = []
+    if missing:
+        ran = ", ".join(f"{s} {law}" for s, law in sorted(m)) or "no run of the paper's scenarios"
+        reasons.append(f"the claim is about {', '.join(f'{s} {law}' for s, law in missing)}, which this job did not run "
+                       f"(it ran {ran}); run them with --scenarios and --laws")
+    short = _uncovered(m, have)
+    if short:
+        reasons.append(short)
+    if reasons:
+        why = "; ".join(reasons)
         return Claim(text, "", "not evaluated", why[0].upper() + why[1:] + ".")
-    return judge(m, specs, have)
+    return judge(m, specs, keys)
 
 
 def _settling(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
@@ -120,31 +127,45 @@ def _s3_srasmc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, 
                  "" if ok else "SRASMC's error or settling time under parameter variation is outside the nominal bounds.")
 
 
-def _s3_smc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+def _s3_smc_degrades(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    e = worst(m[keys[0]], "max_error_after_move_pct")
+    degraded = e > 5 * ERROR_CLAIM_PCT
+    return Claim("S3: SMC degrades significantly",
+                 f"max error after the move {_fmt(e, ' %')} (5x the nominal bound: {5 * ERROR_CLAIM_PCT:g} %)",
+                 "reproduces" if degraded else "does not reproduce",
+                 "" if degraded else "SMC keeps tracking within 5x the nominal bound under the parameter variation of these runs.")
+
+
+def _s3_smc_16(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
     mt = m[keys[0]]
     e = worst(mt, "max_error_after_move_pct")
     et, ep = mt["theta"]["final_error_pct"], mt["psi"]["final_error_pct"]
     ok = e > SMC_S3_ERROR_CLAIM_PCT
-    degraded = e > 5 * ERROR_CLAIM_PCT
-    why = "" if ok else (
-        "SMC does degrade (a steady pitch offset), but below 16 %: the offset comes from the smaller real "
-        "control gain (thrust gains x0.8 over doubled inertias) against the unchanged gravity term, so it is "
-        "roughly a fixed angle and its size relative to the reference depends on the reference amplitude "
-        f"({mt['theta_target']:g} rad pitch here), which the paper does not state." if degraded else
-        "SMC keeps tracking within 5x the nominal bound under the parameter variation of these runs.")
-    return Claim("S3: SMC degrades significantly, tracking error > 16 %",
+    return Claim("S3: SMC's tracking error exceeds 16 %",
                  f"max error after the move {_fmt(e, ' %')} (final: pitch {et:.3g} %, yaw {ep:.3g} %)",
-                 "reproduces" if ok else ("partly" if degraded else "does not reproduce"), why)
+                 "reproduces" if ok else "does not reproduce",
+                 "" if ok else
+                 "Below 16 %. SMC's steady pitch offset comes from the smaller real control gain (thrust gains x0.8 over "
+                 "doubled inertias) against the unchanged gravity term, so it is roughly a fixed angle and its size relative "
+                 f"to the reference depends on the reference amplitude ({mt['theta_target']:g} rad pitch here), which the "
+                 "paper does not state.")
 
 
-def _s4_srasmc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+def _s4_srasmc_stable(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
+    mt = m[keys[0]]
+    return Claim("S4: SRASMC preserves stability", f"bounded: {mt['bounded']}",
+                 "reproduces" if mt["bounded"] else "does not reproduce",
+                 "" if mt["bounded"] else "SRASMC leaves the bounded range in S4.")
+
+
+def _s4_srasmc_performance(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
     mt = m[keys[0]]
     e = worst(mt, "max_error_after_move_pct")
     ok = mt["bounded"] and e < ERROR_CLAIM_PCT
-    return Claim("S4: SRASMC preserves stability and performance", f"bounded: {mt['bounded']}, max error after the move {_fmt(e, ' %')}",
-                 "reproduces" if ok else ("partly" if mt["bounded"] else "does not reproduce"),
-                 "" if ok else ("SRASMC stays bounded but its error exceeds the nominal 0.4 % bound under parameter variation "
-                                "plus disturbance." if mt["bounded"] else "SRASMC leaves the bounded range in S4."))
+    return Claim("S4: SRASMC preserves its nominal performance (error < 0.4 %)", f"max error after the move {_fmt(e, ' %')}",
+                 "reproduces" if ok else "does not reproduce",
+                 "" if ok else (f"The error after the move is {e / ERROR_CLAIM_PCT:.3g}x the nominal 0.4 % bound under parameter "
+                                "variation plus disturbance." if mt["bounded"] else "SRASMC leaves the bounded range in S4."))
 
 
 def _s4_smc(m: dict[tuple[str, str], dict[str, Any]], specs: dict[tuple[str, str], RunSpec], keys: list[tuple[str, str]]) -> Claim:
@@ -179,8 +200,10 @@ _CLAIMS: list[tuple[str, list[tuple[str, str]], Any]] = [
     ("S1-S2: tracking error < 0.4 %", _NOMINAL, _error),
     ("S1-S2: zero overshoot", _NOMINAL, _overshoot),
     ("S3: SRASMC keeps its nominal performance", [("S3", "srasmc")], _s3_srasmc),
-    ("S3: SMC degrades significantly, tracking error > 16 %", [("S3", "smc")], _s3_smc),
-    ("S4: SRASMC preserves stability and performance", [("S4", "srasmc")], _s4_srasmc),
+    ("S3: SMC degrades significantly", [("S3", "smc")], _s3_smc_degrades),
+    ("S3: SMC's tracking error exceeds 16 %", [("S3", "smc")], _s3_smc_16),
+    ("S4: SRASMC preserves stability", [("S4", "srasmc")], _s4_srasmc_stable),
+    ("S4: SRASMC preserves its nominal performance (error < 0.4 %)", [("S4", "srasmc")], _s4_srasmc_performance),
     ("S4: SMC becomes unstable", [("S4", "smc")], _s4_smc),
     ("All scenarios: SRASMC control is smooth, SMC chatters",
      [(s, law) for s in ("S1", "S2", "S3", "S4") for law in ("srasmc", "smc")], _chatter),

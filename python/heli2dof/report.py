@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 from .claims import Claim
@@ -49,6 +50,24 @@ def references_text(main: list[dict[str, Any]]) -> str:
     return "; ".join(words) or "none"
 
 
+@dataclass(frozen=True)
+class Job:
+    """What this job changed of the paper's set-up: `--set` overrides (including --step and
+    --stop-time) and scenario files layered on scenarios.toml."""
+
+    sets: tuple[str, ...] = ()
+    scenario_files: tuple[str, ...] = ()
+
+    def changes(self) -> str:
+        """One sentence naming every change, or '' for the paper's set-up."""
+        parts = [f"`--set {s}`" for s in self.sets] + [f"the scenario file `{f}` (layered on scenarios.toml)"
+                                                        for f in self.scenario_files]
+        return ", ".join(parts)
+
+    def touches(self, *tables: str) -> bool:
+        return bool(self.scenario_files) or any(s.split("=", 1)[0].split(".")[0] in tables for s in self.sets)
+
+
 def claims_table(claims: list[Claim]) -> list[str]:
     out = ["| claim (section 4) | measured | verdict | why not |", "|---|---|---|---|"]
     for c in claims:
@@ -60,10 +79,21 @@ def claims_table(claims: list[Claim]) -> list[str]:
     return out
 
 
+def modified_note(job: Job) -> list[str]:
+    """The line above a claims table whose runs this job changed."""
+    if not job.changes():
+        return []
+    return [f"These verdicts are on runs this job modified ({job.changes()}), not on the paper's set-up: they say what "
+            "holds of the paper's claims on that modified loop.", ""]
+
+
 def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Claim], figures: dict[str, str],
            variant_titles: dict[str, str], extra: list[str], interface_table: list[str] | None = None,
-           interface: str = "cs", fmi: int = 2, rig_lines: list[str] | None = None) -> str:
+           interface: str = "cs", fmi: int = 2, rig_lines: list[str] | None = None, job: Job = Job()) -> str:
     main = [m for m in metrics if not m["variant"]]
+    changed = job.changes()
+    plant_changed = " **as changed by this job (see the first point)**" if job.touches("plant", "plant_scale") else ""
+    ctrl_changed = " **as changed by this job (see the first point)**" if job.touches("controller") else ""
     step = specs[0].step if specs else float("nan")
     stop = specs[0].stop_time if specs else float("nan")
     lines = [
@@ -78,9 +108,11 @@ def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Cla
         "",
         "## Assumptions",
         "",
+        *([f"- **This job changed the paper's set-up**: {changed}. The points below describe the defaults; where "
+           "this job set a value, the runs used it."] if changed else []),
         "- Plant: eq. (1) with the paper's printed nominal parameters (Kpp, Kpy, Kyp are 10-20x the Quanser "
-        "AERO hardware values; we use them as printed), RK4 inside each step with inputs held.",
-        "- Scenario 3/4 plant: m, Jp, Jy x2 and Kpy, Kpp, Kyp, Kyy x0.8; the controller keeps the nominal model. "
+        f"AERO hardware values; we use them as printed){plant_changed}, RK4 inside each step with inputs held.",
+        f"- Scenario 3/4 plant: m, Jp, Jy x2 and Kpy, Kpp, Kyp, Kyy x0.8{plant_changed}; the controller keeps the nominal model. "
         "Disturbance d_theta = d_psi = 0.75 sin(2.5 t) rad/s^2, evaluated continuously inside the plant.",
         f"- References (not stated in the paper; docs/decisions.md): {references_text(main)}.",
         (f"- Co-simulation: fixed communication step {step:g} s, {stop:g} s runs; the controller reads the "
@@ -92,13 +124,14 @@ def render(specs: list[RunSpec], metrics: list[dict[str, Any]], claims: list[Cla
         "- Saturation: the controller clamps to +-24 V and adapts with the clamped output; the plant clamps too. No other effect of a real rig (see Rig effects for those).",
         "- Controller: c = diag(10,10), K = diag(20,20), Gamma1 = 1e3 I5 (the paper prints a 2x2), "
         "Gamma2 = diag(2.5,2.5), eta = 1, eps = 0.01, sigma = 0.02 (>= the paper's bound 0.0167); g_hat law as "
-        "printed (Gamma2 u s^T); W_hat(0), g_hat(0) = nominal W, g0 at theta = 0.",
+        f"printed (Gamma2 u s^T); W_hat(0), g_hat(0) = nominal W, g0 at theta = 0{ctrl_changed}.",
         "- 'Error after the move' is |x - x_d| for t >= 1 s as a percentage of the move amplitude; settling "
         "times are measured from t = 0 against the final target; the chattering index is the total "
         "variation sum |V(t_k+1) - V(t_k)| of both voltages.",
         "",
         "## Claims",
         "",
+        *modified_note(job),
         *claims_table(claims),
         "",
         "## The paper's runs",

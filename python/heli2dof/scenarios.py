@@ -109,6 +109,16 @@ class Progress:
             sys.stderr.flush()
 
 
+def job_sets(args: argparse.Namespace) -> list[str]:
+    """The job's `--set` overrides, --step and --stop-time among them."""
+    sets = list(args.set)
+    if args.step is not None:
+        sets.append(f"step={args.step!r}")
+    if args.stop_time is not None:
+        sets.append(f"stop_time={args.stop_time!r}")
+    return sets
+
+
 def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
     """The layered scenario data and the runs, every name and value checked (UsageError)."""
     import tomllib
@@ -130,12 +140,7 @@ def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"--scenario-file: not valid TOML: {e}") from None
     check_data(data, cat)
-    sets = list(args.set)
-    if args.step is not None:
-        sets.append(f"step={args.step!r}")
-    if args.stop_time is not None:
-        sets.append(f"stop_time={args.stop_time!r}")
-    data = apply_overrides(data, sets, cat)
+    data = apply_overrides(data, job_sets(args), cat)
     scen = choose("--scenarios: scenario", args.scenarios.split(","), list(data.get("scenario", {}))) if args.scenarios is not None else None
     laws = choose("--laws: law", args.laws.split(","), ["srasmc", "smc"]) if args.laws is not None else None
     if args.interface == "me":
@@ -173,6 +178,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
     from .fmu import FmuError
     from .memaster import simulate_me
     from .output import Staging
+    from .report import Job
     from .writer import write_outputs
 
     progress = Progress(not args.no_progress)
@@ -187,7 +193,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
                     results.append(simulate(spec, args.fmu_dir, fmi=args.fmi))
             progress.bar(len(specs), len(specs), "done")
             write_outputs(st, results, data, args.fmu_dir, args.csv, progress.stage, args.interface, args.fmi,
-                          thresholds=not args.no_thresholds)
+                          thresholds=not args.no_thresholds, job=Job(tuple(job_sets(args)), tuple(map(str, args.scenario_file))))
             progress.stage(f"moving {len(st.files)} files into {args.out}/")
     except FmuError as e:
         print(f"\n{prog}: {e}\nNo results were written.", file=sys.stderr)

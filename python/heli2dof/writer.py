@@ -109,7 +109,8 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
 
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], fmu_dir: Path, csv_mode: str,
-                  stage: Callable[[str], None], interface: str = "cs", fmi: int = 2, thresholds: bool = True) -> None:
+                  stage: Callable[[str], None], interface: str = "cs", fmi: int = 2, thresholds: bool = True,
+                  job: report.Job = report.Job()) -> None:
     stage(f"metrics of {len(results)} runs")
     metrics = [run_metrics(r) for r in results]
     stage(f"CSVs ({csv_mode})")
@@ -143,11 +144,12 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], f
         figures.interfaces_figure(curves, main_srasmc[0].spec.step, st.path("fig_interfaces.png"))
         figs["interfaces"] = "fig_interfaces.png"
     stage("claims, report, metrics.json")
-    rig_lines = rig.section(metrics, specs, ran_rig, rig_titles, found, figs, report.claims_table, left_out) if ran_rig else []
+    rig_lines = rig.section(metrics, specs, ran_rig, rig_titles, found, figs,
+                                                   lambda c: report.modified_note(job) + report.claims_table(c), left_out) if ran_rig else []
     st.path("report.md").write_text(report.render(specs, [m for m in metrics if m["variant"] not in rig_variants], claims, figs,
                                                   variant_titles, extra, interfaces.table(diffs) if diffs else [], interface, fmi,
-                                                  rig_lines))
-    st.path("claims.txt").write_text("\n".join(report.claims_table(claims)) + "\n")
+                                                  rig_lines, job))
+    st.path("claims.txt").write_text("\n".join(report.modified_note(job) + report.claims_table(claims)) + "\n")
     with open(st.path("metrics.json"), "w") as f:
         json.dump({"interface": interface, "fmi": fmi, "runs": metrics, "claims": [asdict(c) for c in claims],
                    "specs": [asdict(s) for s in specs], "interfaces": [asdict(d) for d in diffs],

@@ -4,6 +4,7 @@ outputs, and failure behaviour."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -81,8 +82,9 @@ def test_smc_pitch_error_under_parameter_variation_is_well_above_srasmcs(metrics
 
 def test_claims_table_states_a_verdict_for_every_claim(results: Path) -> None:
     claims = json.loads((results / "metrics.json").read_text())["claims"]
-    assert len(claims) == 8
-    assert all(c["verdict"] in ("reproduces", "does not reproduce", "partly") for c in claims)
+    assert len(claims) == 10
+    # Each claim is one statement, judged whole: no "partly".
+    assert all(c["verdict"] in ("reproduces", "does not reproduce") for c in claims)
     assert all(c["why"] for c in claims if c["verdict"] != "reproduces")
 
 
@@ -105,7 +107,30 @@ def test_command_line_overrides(tmp_path: Path, fmu_dir: Path) -> None:
     assert spec["controller"]["K_theta"] == 30
     # A 2-s run cannot support claims about the paper's 10-s runs: each says so.
     claims = json.loads((tmp_path / "metrics.json").read_text())["claims"]
-    assert claims and all(c["verdict"] == "not evaluated" and "shorter than the 10-s runs" in c["why"] for c in claims)
+    assert len(claims) == 10 and all(c["verdict"] == "not evaluated" for c in claims)
+    # The claims S1 SRASMC takes part in say that it is too short; every other one that its
+    # runs are not in the job, naming them.
+    for c in claims:
+        assert ("shorter than the 10-s runs" in c["why"]) == (c["text"].startswith(("S1-S2", "All scenarios"))), c
+        assert "which this job did not run (it ran S1 srasmc)" in c["why"], c
+    # The report says what the job changed, in the assumptions and above the claims.
+    report = (tmp_path / "report.md").read_text()
+    assert "**This job changed the paper's set-up**: `--set controller.K_theta=30`, `--set step=0.002`, `--set stop_time=2.0`" in report
+    assert "K = diag(20,20)" in report and "as changed by this job" in report
+    assert "These verdicts are on runs this job modified" in (tmp_path / "claims.txt").read_text()
+
+
+def test_a_job_with_one_law_leaves_the_claims_about_the_other_not_evaluated(tmp_path: Path, fmu_dir: Path) -> None:
+    """`--laws srasmc`: a claim that needs SMC's runs is not judged on their absence."""
+    r = run_scenarios(tmp_path, fmu_dir, "--scenarios", "S1,S2", "--laws", "srasmc", "--no-variants", "--csv", "none")
+    assert r.returncode == 0, r.stderr
+    claims = {c["text"]: c for c in json.loads((tmp_path / "metrics.json").read_text())["claims"]}
+    chatter = claims["All scenarios: SRASMC control is smooth, SMC chatters"]
+    assert chatter["verdict"] == "not evaluated" and "S1 smc" in chatter["why"] and "it ran S1 srasmc, S2 srasmc" in chatter["why"]
+    assert claims["S1-S2: tracking error < 0.4 %"]["verdict"] == "not evaluated"
+    assert claims["S4: SMC becomes unstable"]["verdict"] == "not evaluated"
+    # Nothing of the paper's set-up was changed: no such note.
+    assert "This job changed" not in (tmp_path / "report.md").read_text()
 
 
 def test_user_scenario_file_adds_a_scenario(tmp_path: Path, fmu_dir: Path) -> None:
@@ -228,6 +253,13 @@ def test_default_run_answers_the_rig_question(results: Path) -> None:
         assert f"| {v} | srasmc |" in section and f"| {v} | smc |" in section
         assert f"**{v}**" in section
     assert "### The paper's claims on the laboratory_rig preset" in section
+    # On the preset SRASMC stays bounded in S4 but misses the bound by orders of magnitude: two
+    # claims, two verdicts, none of them "partly".
+    preset = section[section.index("### The paper's claims on the laboratory_rig preset"):]
+    assert "| S4: SRASMC preserves stability | bounded: True | **reproduces** |" in preset
+    assert re.search(r"\| S4: SRASMC preserves its nominal performance \(error < 0.4 %\) \| [^|]+ \| \*\*does not reproduce\*\* \| "
+                     r"The error after the move is [0-9.]+x the nominal", preset), preset[:2000]
+    assert "partly" not in report
     assert section.count("| noise (rates measured):") == 2 and section.count("| lag:") == 2
     for name in ["fig_rig_S1.png", "fig_rig_S2.png", "fig_rig_S3.png", "fig_rig_S4.png", "fig_rig_effects.png"]:
         assert f"]({name})" in section
