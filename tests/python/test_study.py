@@ -491,14 +491,23 @@ def test_an_interrupted_study_resumes_with_only_the_missing_chunks(sig: int, tmp
         while len(list((out / "runs").glob("part-*.parquet"))) < 5 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert p.poll() is None, "the study finished before it could be interrupted"
-        p.send_signal(sig)
-        _, err = p.communicate(timeout=60)
+        # As a terminal sends Ctrl-C: to the whole process group, the Dask workers too. SIGTERM
+        # as a service manager sends it, to the process.
+        if sig == signal.SIGINT:
+            os.killpg(p.pid, sig)
+        else:
+            p.send_signal(sig)
+        out_text, err = p.communicate(timeout=60)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait(timeout=10)
     assert p.returncode == 130, err
-    assert "interrupted;" in err and "--resume" in err and "Traceback" not in err
+    assert "interrupted;" in err and "--resume" in err
+    # Nothing but the clean line: no worker's traceback (they share the pipes, as they share a
+    # terminal).
+    for text in (err, out_text):
+        assert "Traceback" not in text and "KeyboardInterrupt" not in text and "Dask Worker process" not in text, text
     kept = {q.name: (q.stat().st_ino, q.stat().st_mtime_ns) for q in (out / "runs").glob("part-*.parquet")}
     assert 5 <= len(kept) < n_chunks
 

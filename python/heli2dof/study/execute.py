@@ -15,7 +15,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -267,10 +269,19 @@ def connect(scheduler: str | None, workers: int | None) -> Cluster:
         n = len(client.scheduler_info().get("workers", {}))
         return Cluster(client, None, f"Dask cluster at {scheduler}", n)
     n = workers or os.cpu_count() or 1
-    local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                         dashboard_address=None, silence_logs=logging.ERROR,
-                         # Its HTTP server (health, metrics) on a free port of 127.0.0.1, not 8787.
-                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    # A terminal's Ctrl-C goes to the whole process group, the worker processes too: each would
+    # die of KeyboardInterrupt and print its traceback over the clean message. The workers are
+    # started with SIGINT ignored (a disposition they inherit, and Python keeps), so that only
+    # this process hears it and stops them itself.
+    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+    try:
+        local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                             dashboard_address=None, silence_logs=logging.ERROR,
+                             # Its HTTP server (health, metrics) on a free port of 127.0.0.1, not 8787.
+                             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    finally:
+        if sigint is not None:
+            signal.signal(signal.SIGINT, sigint)
     return Cluster(Client(local), local, f"local Dask cluster, {n} worker process{'es' if n > 1 else ''} on 127.0.0.1", n)
 
 
