@@ -317,6 +317,20 @@ def test_a_small_study_on_the_embedded_cluster_writes_rows_figures_and_study_md(
     assert not list(embedded.rglob("*.tmp"))
 
 
+def test_a_small_study_gives_every_worker_chunks(tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """81 runs on 2 workers: not one chunk of 100 for one worker, but 8 chunks of 11, and the
+    first stage line says so."""
+    from heli2dof.study.execute import default_chunk
+    assert default_chunk(81, "native", 2) == 11 and default_chunk(3362, "native", 2) == 100
+    assert default_chunk(3, "fmpy", 2) == 1 and default_chunk(10_000, "fmpy", 2) == 4
+    body = GRID.replace("levels = [4, 3]", "levels = [9, 9]").replace('laws = ["srasmc", "smc"]', 'laws = ["srasmc"]')
+    out = tmp_path / "out"
+    assert study([str(write_spec(tmp_path, body)), "--out", str(out), "--workers", "2"], fmu_dir) == 0
+    man = json.loads((out / "study.json").read_text())
+    assert man["runs"] == 81 and man["chunk_size"] == 11 and man["chunks"] == 8
+    assert "81 runs in 8 chunks of 11 (about 4 per worker of 2)" in capsys.readouterr().err
+
+
 def test_an_existing_study_is_not_overwritten(embedded: Path, fmu_dir: Path, tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     before = {p.name: p.stat().st_mtime_ns for p in (embedded / "runs").iterdir()}

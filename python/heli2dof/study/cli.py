@@ -69,6 +69,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
 
     t0 = time.perf_counter()
     show = not args.no_progress
+    cluster = None
     try:
         if args.workers is not None and args.workers < 1:
             raise UsageError(f"--workers {args.workers}: must be >= 1")
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
         if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
             raise UsageError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:PORT")
         spec_path = resolve_spec(args.spec)
-        from .execute import DEFAULT_CHUNK, Plan, fmu_hash, prepare_out, read_fmus
+        from .execute import Plan, default_chunk, fmu_hash, prepare_out, read_fmus, recorded_chunk
         from .spec import load_spec
 
         fmus = read_fmus(args.fmu_dir)
@@ -95,29 +96,39 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
 
         smp = samples(spec)
         out = args.out or Path("results") / f"study-{spec_path.stem}"
-        plan = Plan(spec, smp, args.chunk_size or spec.chunk_size or DEFAULT_CHUNK[args.engine], args.engine,
-                    fmu_hash(fmus))
+        n_runs = smp.n * len(spec.laws)
+        from .execute import connect
+
+        # A cluster of the user's says how many workers it has; the local one will have one per
+        # core (or --workers). Small studies get chunks small enough for every worker.
+        cluster = connect(args.scheduler, None) if args.scheduler else None
+        workers = cluster.workers if cluster else (args.workers or os.cpu_count() or 1)
+        chunk = (args.chunk_size or spec.chunk_size or (recorded_chunk(out) if args.resume else None)
+                 or default_chunk(n_runs, args.engine, workers))
+        plan = Plan(spec, smp, chunk, args.engine, fmu_hash(fmus))
         done = prepare_out(out, plan, args.resume)
     except UsageError as e:
+        if cluster is not None:
+            cluster.close()
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from .execute import ChunkFailed, connect, execute, start_out
+    from .execute import ChunkFailed, execute, start_out
     from .report import write_report
 
     todo = [i for i in range(plan.n_chunks) if i not in done]
-    cluster = None
     old = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        if todo:
+        if todo and cluster is None:
             try:
-                cluster = connect(args.scheduler, args.workers)
+                cluster = connect(None, args.workers)
             except UsageError as e:
                 print(f"{prog}: {e}", file=sys.stderr)
                 return 2
         start_out(out, plan)
+        per_worker = plan.n_chunks / max(1, workers)
         stage(t0, f"{spec.title}: {smp.n} samples x {len(spec.laws)} laws = {plan.n_runs} runs in {plan.n_chunks} "
-              f"chunks of {plan.chunk_size}, {args.engine} engine"
+              f"chunks of {plan.chunk_size} (about {per_worker:.3g} per worker of {workers}), {args.engine} engine"
               + (f"; resuming: {len(done)} chunks on disk, {len(todo)} to run" if args.resume else ""))
         ran, seconds = 0, 0.0
         if cluster is not None:

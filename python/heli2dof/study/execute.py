@@ -36,6 +36,24 @@ MANIFEST = "study.json"
 RUNS_DIR = "runs"
 FORMAT = 1  # bumped when the rows' layout changes: older results are not resumed into newer
 DEFAULT_CHUNK = {"native": 100, "fmpy": 4}  # about a second of work per chunk either way
+# At least this many chunks per worker when the study is small, so that every worker has work
+# and a slow chunk does not leave the others idle at the end.
+CHUNKS_PER_WORKER = 4
+
+
+def default_chunk(n_runs: int, engine: str, workers: int) -> int:
+    """The chunk size when neither the command line nor the spec gives one: about a second of
+    work, smaller where that would leave a worker without work."""
+    return max(1, min(DEFAULT_CHUNK[engine], -(-n_runs // (CHUNKS_PER_WORKER * max(1, workers)))))
+
+
+def recorded_chunk(out: Path) -> int | None:
+    """The chunk size of the study in `out` (what --resume continues with), if there is one."""
+    try:
+        v = json.loads((out / MANIFEST).read_text()).get("chunk_size")
+    except (OSError, ValueError):
+        return None
+    return v if isinstance(v, int) and v >= 1 else None
 
 
 class ChunkFailed(RuntimeError):
