@@ -15,9 +15,10 @@ from .cosim import RunResult  # noqa: E402
 import numpy as np  # noqa: E402
 
 # One look per controller in every figure: SMC red and thin, SRASMC as printed blue; the SRASMC
-# variants of "beyond the paper" each their own colour, dashed.
+# variants of "beyond the paper" each their own colour, dashed. The thin SMC line is drawn over
+# the thicker ones and the reference under all, so that a run that tracks still shows.
 STYLE = {"srasmc": dict(color="tab:blue", lw=1.4, label="SRASMC", zorder=3),
-         "smc": dict(color="tab:red", lw=0.6, alpha=0.75, label="SMC", zorder=2)}
+         "smc": dict(color="tab:red", lw=0.6, alpha=0.85, label="SMC", zorder=4)}
 VARIANT_STYLE = {
     "SMC": STYLE["smc"],
     "SRASMC as printed": {**STYLE["srasmc"], "label": "SRASMC as printed"},
@@ -54,21 +55,15 @@ def _window(desired: np.ndarray, starts: list[float]) -> tuple[float, float]:
 
 
 def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, float], style: dict) -> str | None:
-    """Mark where a run leaves the output window (diverges); return the note for the axis."""
+    """Mark where a run leaves the output window (diverges); return the words for its legend
+    entry (a note in the axes could sit on the marker or the curves; the legend finds room)."""
     outside = np.flatnonzero(~((x >= window[0]) & (x <= window[1])))
     if outside.size == 0:
         return None
     k = int(outside[0])  # the runs start inside the window, so this is where one leaves it
     y = window[1] if (not np.isfinite(x[k]) or x[k] > window[1]) else window[0]
     a.plot([t[k]], [y], marker="X", ms=9, color=style.get("color", "k"), zorder=6, clip_on=False)
-    return f"{style.get('label', 'run')} leaves the axes at {t[k]:.2f} s"
-
-
-def _exit_notes(a: plt.Axes, notes: list[tuple[str, dict]]) -> None:
-    """One line per run that left, stacked in the corner (labels at the markers would overlap)."""
-    for i, (text, style) in enumerate(notes):
-        a.text(0.01, 0.97 - 0.07 * i, text, transform=a.transAxes, fontsize=7, va="top",
-               color=style.get("color", "k"), bbox=dict(facecolor="white", alpha=0.8, lw=0))
+    return f"leaves the axes at {t[k]:.2f} s (X)"
 
 
 def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, title: str, path: Path,
@@ -79,15 +74,14 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
     for row, (x, u, xl, ul) in enumerate(ROWS):
         a, b = ax[row, 0], ax[row, 1]
         window = _window(desired.columns[f"{x}_d"], [float(run.columns[x][0]) for run, _ in curves])
-        a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=4)
-        notes = []
+        a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=1)
         for run, style in curves:
-            a.plot(t, run.columns[x], **style)
             note = _mark_exit(a, t, run.columns[x], window, style)
-            if note:
-                notes.append((note, style))
-            b.plot(t, run.columns[u], **{**style, **(voltage_style or {})})
-        _exit_notes(a, notes)
+            a.plot(t, run.columns[x], **{**style, "label": f"{style.get('label', 'run')}, {note}" if note else style.get("label")})
+            volts = {**style, **(voltage_style or {})}
+            if volts.get("label") == "SMC":
+                volts["zorder"] = 2  # its chattering band under the smooth laws' voltages, not over them
+            b.plot(t, run.columns[u], **volts)
         a.set_ylim(*window)
         a.set_ylabel(xl)
         b.set_ylabel(ul)

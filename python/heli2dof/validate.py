@@ -56,6 +56,7 @@ class Variable:
     max: float
     start: Any
     items: tuple[str, ...]  # enumeration item names, in value order from 1
+    unit: str = ""  # the declared unit (its own, or its type's), "" for none
 
     @property
     def range_text(self) -> str:
@@ -84,8 +85,9 @@ def settable_variables(fmu: Path, component: str) -> dict[str, Variable]:
     for v in md.modelVariables:
         if v.causality == "parameter" or (v.causality == "input" and v.name not in DRIVEN[component]):
             items = tuple(i.name for i in sorted(v.declaredType.items, key=lambda i: int(i.value))) if v.type == "Enumeration" else ()
+            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
             out[v.name] = Variable(v.name, v.type, v.causality, _bound(v, "min", -math.inf), _bound(v, "max", math.inf),
-                                   v.start, items)
+                                   v.start, items, unit)
     return out
 
 

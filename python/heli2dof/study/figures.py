@@ -1,5 +1,6 @@
-"""The study's figures: robustness maps (grid of two quantities), CDFs of the criterion
-(sampled designs), the passing share against the uncertainty radius, and Sobol indices."""
+"""The study's figures: robustness maps (grid of two quantities), the criterion along a grid of
+one quantity, CDFs of the criterion (sampled designs), the passing share against the
+uncertainty radius, and Sobol indices."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import matplotlib.patheffects as pe  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from .analysis import Headline, Sobol, law_rows, wilson  # noqa: E402
 from .spec import Quantity, Spec  # noqa: E402
@@ -20,13 +23,48 @@ LABEL = {"srasmc": "SRASMC", "smc": "SMC"}
 FLOOR = 1e-4  # % : errors below this are drawn at it on the log colour scale
 
 
-def _qlabel(q: Quantity) -> str:
-    what = ", ".join(q.parameters)
-    return f"{q.name}: {what} {'x' if q.kind == 'scale' else '='}"
+# The bound's contour: white with a black edge, readable on every colour of the map.
+BOUND_STYLE = {"color": "white", "lw": 1.6, "path_effects": [pe.withStroke(linewidth=3.2, foreground="black")]}
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
-    fig.tight_layout()
+def _qlabel(q: Quantity, width: int = 48) -> str:
+    return textwrap.fill(q.label, width)
+
+
+def _legend(ax: plt.Axes, **kw: object) -> None:
+    """A legend only where something is labelled (an empty one is a box and a warning)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
+def edges(q: Quantity, levels: np.ndarray) -> np.ndarray:
+    """Cell edges for grid levels: halfway between neighbours (geometrically on a log scale), the
+    outer ones at the quantity's range, so that each cell is centred on its level and the axis
+    ends where the range does."""
+    lv = np.asarray(levels, dtype=float)
+    log = q.distribution == "loguniform"
+    mid = np.sqrt(lv[:-1] * lv[1:]) if log else (lv[:-1] + lv[1:]) / 2
+    lo = q.low if q.distribution != "normal" else (lv[0] - (mid[0] - lv[0]) if len(mid) else lv[0] - 0.5)
+    hi = q.high if q.distribution != "normal" else (lv[-1] + (lv[-1] - mid[-1]) if len(mid) else lv[-1] + 0.5)
+    return np.concatenate([[lo], mid, [hi]])
+
+
+def _axis(ax: plt.Axes, q: Quantity, which: str, levels: np.ndarray) -> None:
+    """The quantity's scale (log for a loguniform one), its range and its label."""
+    e = edges(q, levels)
+    if which == "x":
+        ax.set_xscale("log" if q.distribution == "loguniform" else "linear")
+        ax.set_xlim(e[0], e[-1])
+        ax.set_xlabel(_qlabel(q))
+    else:
+        ax.set_yscale("log" if q.distribution == "loguniform" else "linear")
+        ax.set_ylim(e[0], e[-1])
+        ax.set_ylabel(_qlabel(q, 40))
+
+
+def _save(fig: plt.Figure, path: Path, tight: bool = True) -> Path:
+    if tight:
+        fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
@@ -51,31 +89,62 @@ def robustness_map(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
         b = r[qb.name].reshape(na, nb)
         z = v.reshape(na, nb)
         failed = ~np.isfinite(z)
-        im = ax.pcolormesh(a, b, np.maximum(np.where(failed, np.nan, z), FLOOR), norm=norm, cmap="viridis",
-                           shading="nearest")
+        # Rows of the image are b's levels, columns a's; cells between the edges.
+        im = ax.pcolormesh(edges(qa, a[:, 0]), edges(qb, b[0, :]), np.maximum(np.where(failed, np.nan, z), FLOOR).T,
+                           norm=norm, cmap="viridis", shading="flat")
         if failed.any():
             ax.scatter(a[failed], b[failed], marker="x", color="red", s=14, lw=0.8,
                        label=f"diverged or failed ({int(failed.sum())})")
         zz = np.where(failed, vmax * 10, z)
-        if np.nanmin(zz) <= spec.bound <= np.nanmax(zz):
-            cs = ax.contour(a, b, zz, levels=[spec.bound], colors="white", linewidths=1.6)
-            ax.clabel(cs, fmt=lambda _x: f"{spec.bound:g} %", fontsize=8)
+        if np.nanmin(zz) <= spec.bound <= np.nanmax(zz) and min(na, nb) > 1:
+            ax.contour(a, b, zz, levels=[spec.bound], colors=[BOUND_STYLE["color"]], linewidths=BOUND_STYLE["lw"]).set(
+                path_effects=BOUND_STYLE["path_effects"])
+            ax.add_line(Line2D([], [], label=f"the {spec.bound:g} % bound", **BOUND_STYLE))  # type: ignore[arg-type]
         for m in spec.marks:
             if qa.name in m.at and qb.name in m.at:
                 ax.plot(m.at[qa.name], m.at[qb.name], marker="*", ms=14, color="orange", mec="black",
                         ls="none", label=m.label)
         npass = int(np.sum(r["passed"]))
         ax.set_title(f"{LABEL.get(law, law)}: {npass} of {len(z.ravel())} grid points meet {spec.bound:g} %")
-        ax.set_xlabel(_qlabel(qa))
-        ax.set_ylabel(_qlabel(qb))
-        ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
+        _axis(ax, qa, "x", a[:, 0])
+        _axis(ax, qb, "y", b[0, :])
+        _legend(ax, loc="lower left", fontsize=8, framealpha=0.85)
     if im is not None:
         fig.colorbar(im, ax=list(axes[0]), label=f"{col} (worst axis), log scale", shrink=0.9)
-    fig.suptitle(f"{spec.title}\n(white line: the {spec.bound:g} % bound; {spec.base.scenario} base run)", fontsize=10)
+    fig.suptitle(textwrap.fill(f"{spec.title} ({spec.base.scenario} base run)", 110), fontsize=10)
     fig.set_layout_engine("constrained")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def sweep(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
+    """A grid of one quantity: the criterion against it, both laws in one panel, the bound."""
+    (q,) = spec.quantities
+    col = spec.criterion_column
+    fig, ax = plt.subplots(figsize=(6.6, 4.4))
+    colors = {"srasmc": "tab:blue", "smc": "tab:red"}
+    levels = np.array([])
+    for law in spec.laws:
+        r = law_rows(rows, law)
+        x = np.asarray(r[q.name], dtype=float)
+        v = np.asarray(r[col], dtype=float)
+        order = np.argsort(x)
+        x, v = x[order], v[order]
+        levels = x
+        ok = np.isfinite(v)
+        ax.plot(x[ok], np.maximum(v[ok], FLOOR), marker="o", ms=3, color=colors.get(law), label=LABEL.get(law, law))
+        if (~ok).any():
+            ax.scatter(x[~ok], np.full(int((~ok).sum()), FLOOR), marker="x", color=colors.get(law),
+                       label=f"{LABEL.get(law, law)}: diverged or failed ({int((~ok).sum())})")
+    ax.axhline(spec.bound, color="black", ls="--", lw=1, label=f"the {spec.bound:g} % bound")
+    ax.set_yscale("log")
+    _axis(ax, q, "x", levels)
+    ax.set_ylabel(f"{col} (worst axis)")
+    ax.grid(True, which="both", alpha=0.3)
+    _legend(ax, fontsize=8, loc="best")
+    ax.set_title(textwrap.fill(f"{spec.title} ({spec.base.scenario} base run)", 80), fontsize=9)
+    return _save(fig, path)
 
 
 def cdfs(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
@@ -100,11 +169,13 @@ def cdfs(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
         ax.set_xlabel(f"{col} (worst axis)")
         ax.set_title(LABEL.get(law, law))
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        # Below the panel: over it, the legend would hide the curves it names.
+        _legend(ax, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=min(3, len(groups)), frameon=False)
     axes[0][0].set_ylabel("share of samples with at most this error")
     fig.suptitle(textwrap.fill(f"{spec.title} (dashed: the {spec.bound:g} % bound; diverged runs never reach 1)", 130),
                  fontsize=10)
-    return _save(fig, path)
+    fig.set_layout_engine("constrained")
+    return _save(fig, path, tight=False)
 
 
 def radius_share(spec: Spec, heads: dict[str, Headline], path: Path) -> Path:

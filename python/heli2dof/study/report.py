@@ -48,6 +48,46 @@ def headline_text(spec: Spec, heads: dict[str, Headline]) -> list[str]:
     return out
 
 
+def _num(x: float, q_unit: str = "") -> str:
+    return f"{x:.4g}{' ' + q_unit if q_unit else ''}"
+
+
+def best_and_region(spec: Spec, rows: dict[str, np.ndarray]) -> list[str]:
+    """The answer where no uncertainty radius applies (absolute quantities, a gain study): per
+    law the best sample, with its quantities and metrics, and the region of the samples that meet
+    the bound, or that none does and how close the best comes."""
+    col = spec.criterion_column
+    # The whole-run figure of each metric, not its per-axis ones.
+    metric_cols = [c for c in rows if c.startswith(tuple(spec.metrics)) and c != col
+                   and not any(f"_{ax}_" in c for ax in ("theta", "psi", "Vp", "Vy"))]
+    out = [f"Per law, the sample with the smallest {col} (worst axis, after the move), and where the samples that "
+           f"meet {col} <= {spec.bound:g} lie:", ""]
+    for law in spec.laws:
+        r = law_rows(rows, law)
+        v = np.where(r["status"] == "ok", np.asarray(r[col], dtype=float), np.inf)
+        v = np.where(np.isfinite(v), v, np.inf)
+        name = LABEL.get(law, law)
+        if not len(v) or not np.isfinite(v).any():
+            out += [f"- **{name}**: no run ended with a figure (every one diverged or failed).", ""]
+            continue
+        i = int(np.argmin(v))
+        at = ", ".join(f"{q.name} = {_num(float(r[q.name][i]), q.unit)}" for q in spec.quantities)
+        others = ", ".join(f"{c} {float(r[c][i]):.4g}" if np.isfinite(float(r[c][i])) else f"{c}: never"
+                           for c in metric_cols if np.issubdtype(np.asarray(r[c]).dtype, np.number))
+        npass = int(np.sum(r["passed"]))
+        if npass:
+            sel = np.asarray(r["passed"], dtype=bool)
+            region = "; ".join(f"{q.name} from {_num(float(np.min(r[q.name][sel])), q.unit)} to "
+                               f"{_num(float(np.max(r[q.name][sel])), q.unit)}" for q in spec.quantities)
+            out += [f"- **{name}**: {npass} of {len(v)} samples meet the bound. Best: {col} {v[i]:.4g} at {at}"
+                    + (f" ({others})" if others else "") + f". The passing samples span {region} (their bounding box; "
+                    "not every point inside it passes: see the figures).", ""]
+        else:
+            out += [f"- **{name}**: none of the {len(v)} samples meets the bound. The closest: {col} {v[i]:.4g}, "
+                    f"{v[i] / spec.bound:.3g}x the bound, at {at}" + (f" ({others})" if others else "") + ".", ""]
+    return out
+
+
 def write_report(spec: Spec, out: Path, info: dict[str, Any]) -> list[Path]:
     """Figures and study.md from the dataset on disk; returns the figure paths."""
     rows = load_rows(out)
@@ -64,6 +104,8 @@ def write_report(spec: Spec, out: Path, info: dict[str, Any]) -> list[Path]:
             sob[law] = s
     if spec.design == "grid" and len(spec.quantities) == 2:
         figs.append(figures.robustness_map(spec, rows, out / "fig_map.png"))
+    if spec.design == "grid" and len(spec.quantities) == 1:
+        figs.append(figures.sweep(spec, rows, out / "fig_sweep.png"))
     if spec.design in ("random", "lhs", "sobol", "saltelli"):
         figs.append(figures.cdfs(spec, rows, out / "fig_cdf.png"))
     if heads:
@@ -81,6 +123,8 @@ def write_report(spec: Spec, out: Path, info: dict[str, Any]) -> list[Path]:
            "and the run bounded.", ""]
     if heads:
         md += ["## Headline", ""] + headline_text(spec, heads)
+    else:
+        md += ["## Headline", ""] + best_and_region(spec, rows)
     md += ["## Runs", "", "| law | runs | ok | diverged | failed in an FMU | meet the bound | share (95 % interval) | "
            f"median {spec.criterion_column} | 95th percentile |", "|---|---|---|---|---|---|---|---|---|"]
     for law in spec.laws:

@@ -58,6 +58,17 @@ class Quantity:
     std: float
     nominal: float  # the base run's value: 1 for a scale factor
     bases: tuple[float, ...]  # each parameter's value in the base run
+    unit: str = ""  # of an absolute quantity whose parameters share one, as the FMU declares it
+
+    @property
+    def label(self) -> str:
+        """How an axis names it: the quantity, which parameters, and its unit or that it is a
+        factor on the base run's value."""
+        same = self.parameters == (self.name,)
+        what = self.name if same else f"{self.name} ({', '.join(self.parameters)})"
+        if self.kind == "scale":
+            return f"{what}, factor on the base value"
+        return f"{what} [{self.unit}]" if self.unit else what
 
     def ppf(self, u: Any) -> Any:
         """Unit-cube coordinates to values of the quantity (the inverse of its distribution)."""
@@ -216,7 +227,9 @@ def _quantity(where: str, q: Any, base: RunSpec, cat: Catalogue) -> Quantity:
     if not isinstance(name, str) or not name.isidentifier():
         raise UsageError(f"{where}.name = {name!r}: expected a name made of letters, digits and _")
     bases = tuple(_base_value(base, cat, fmu, p) for p in params)
-    return Quantity(name, fmu, tuple(params), kind, dist, low, high, mode, mean, std, nominal, bases)
+    units = {cat.variable(p, fmu, p).unit for p in params}
+    unit = units.pop() if kind == "absolute" and len(units) == 1 else ""
+    return Quantity(name, fmu, tuple(params), kind, dist, low, high, mode, mean, std, nominal, bases, unit)
 
 
 def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> RunSpec:

@@ -1,0 +1,186 @@
+"""The study figures read as a reader needs them, for the studies a user writes: long names,
+one quantity, absolute quantities on a log scale, no passing point. Each figure is checked for
+its axis scales, every piece of text inside the canvas, and no warning while it is drawn."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any, Iterator
+
+import matplotlib.pyplot as plt
+import pytest
+
+from heli2dof.study.cli import main
+
+SHORT = '[scenario.T]\ntitle = "S1, 3 s"\nstop_time = 3.0\n'
+GAIN = """
+title = "A gain study of both laws on a base run with a title long enough that it has to wrap somewhere"
+[design]
+kind = "grid"
+levels = [7, 3]
+[[quantity]]
+name = "adaptation_gain"
+fmu = "controller"
+parameters = ["Gamma1_1", "Gamma1_2", "Gamma1_3", "Gamma1_4", "Gamma1_5"]
+kind = "absolute"
+distribution = "loguniform"
+range = [10.0, 100000.0]
+[[quantity]]
+parameter = "K_theta"
+fmu = "controller"
+kind = "absolute"
+range = [5.0, 40.0]
+"""
+LAG = """
+title = "Motor lags"
+[design]
+kind = "grid"
+levels = [5, 4]
+[[quantity]]
+parameter = "tau_p"
+kind = "absolute"
+range = [0.0, 0.08]
+[[quantity]]
+parameter = "tau_y"
+kind = "absolute"
+range = [0.0, 0.08]
+[[mark]]
+label = "a mark"
+tau_p = 0.03
+tau_y = 0.03
+"""
+ONE = """
+title = "One quantity"
+[design]
+kind = "grid"
+levels = [6]
+[[quantity]]
+parameter = "tau_p"
+kind = "absolute"
+range = [0.0, 0.08]
+"""
+NONE_PASS = """
+title = "Nothing meets the bound"
+[criterion]
+bound = 1e-9
+[design]
+kind = "grid"
+levels = [3, 3]
+[[quantity]]
+parameter = "K_theta"
+fmu = "controller"
+kind = "absolute"
+range = [5.0, 40.0]
+[[quantity]]
+parameter = "K_psi"
+fmu = "controller"
+kind = "absolute"
+range = [5.0, 40.0]
+"""
+FIVE = """
+title = "A quantity of five parameters, sampled"
+[design]
+kind = "random"
+n = 40
+radii = [0.1, 0.3]
+[[quantity]]
+name = "thrust_gains_and_mass"
+parameters = ["Kpp", "Kpy", "Kyp", "Kyy", "m"]
+range = [0.7, 1.3]
+"""
+
+
+@pytest.fixture
+def kept_figures(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Any]]:
+    """The figures a study draws, kept open (plt.close recorded instead) for inspection."""
+    kept: list[Any] = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.append(fig))
+    yield kept
+    monkeypatch.undo()
+    for f in kept:
+        if f is not None:
+            plt.close(f)
+
+
+def run_study(tmp_path: Path, fmu_dir: Path, body: str) -> tuple[Path, list[warnings.WarningMessage]]:
+    (tmp_path / "short.toml").write_text(SHORT)
+    spec = tmp_path / "spec.toml"
+    spec.write_text('scenario = "T"\nscenario_file = "short.toml"\n' + body)
+    out = tmp_path / "out"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main([str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-progress", "--workers", "1"]) == 0
+    return out, [w for w in caught if "matplotlib" in str(w.filename) or "artist" in str(w.message).lower()]
+
+
+def texts_outside(fig: Any) -> list[str]:
+    """What of the drawn figure (titles, labels, tick labels, legends, colour bar) reaches past
+    the canvas: the union of the drawn artists' boxes against the figure's own."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    tight = fig.get_tightbbox(r)  # inches, of what is drawn
+    w, h = fig.get_size_inches()
+    eps = 1.0 / fig.dpi
+    out = []
+    if tight.x0 < -eps or tight.y0 < -eps or tight.x1 > w + eps or tight.y1 > h + eps:
+        out.append(f"drawn {tight} in a {w} x {h} in canvas")
+        for t in fig.findobj(lambda a: hasattr(a, "get_text") and hasattr(a, "get_window_extent")):
+            if t.get_visible() and str(t.get_text()).strip() and t.get_window_extent(r).x0 < 0:
+                out.append(repr(t.get_text()))
+    return out
+
+
+def axes_of(fig: Any) -> list[Any]:
+    return [a for a in fig.axes if a.get_label() != "<colorbar>"]
+
+
+@pytest.mark.parametrize("body, name, xscale", [(GAIN, "gain", "log"), (LAG, "lag", "linear"), (NONE_PASS, "none", "linear")])
+def test_maps(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any], body: str, name: str, xscale: str) -> None:
+    out, caught = run_study(tmp_path, fmu_dir, body)
+    assert caught == [], [str(w.message) for w in caught]
+    (fig,) = [f for f in kept_figures if f is not None]
+    maps = axes_of(fig)[:2]
+    for ax in maps:
+        assert ax.get_xscale() == xscale and ax.get_yscale() == "linear"
+        lo, hi = ax.get_xlim()
+        # The axis ends at the quantity's range: each cell centred on its level.
+        assert (lo, hi) == ((10.0, 100000.0) if name == "gain" else (5.0, 40.0) if name == "none" else (0.0, 0.08))
+        assert ":" not in ax.get_xlabel() and "=" not in ax.get_xlabel()
+        has_legend = ax.get_legend() is not None
+        assert has_legend == (name == "lag"), name  # marks and the bound's line there; nothing to list elsewhere
+    if name == "gain":
+        assert maps[0].get_xlabel().startswith("adaptation_gain (Gamma1_1") and maps[0].get_ylabel() == "K_theta [1/s]"
+    assert texts_outside(fig) == []
+    md = (out / "study.md").read_text()
+    head = md[md.index("## Headline"):md.index("## Runs")]
+    if name == "none":
+        assert head.count("none of the 9 samples meets the bound. The closest:") == 2 and "x the bound, at K_theta = " in head
+    else:
+        assert "Best: max_error_pct" in head and "The passing samples span" in head
+
+
+def test_a_one_quantity_grid_is_a_sweep(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any]) -> None:
+    out, caught = run_study(tmp_path, fmu_dir, ONE)
+    assert caught == [], [str(w.message) for w in caught]
+    (fig,) = [f for f in kept_figures if f is not None]
+    (ax,) = axes_of(fig)
+    assert ax.get_xlim() == (0.0, 0.08) and ax.get_yscale() == "log" and ax.get_xlabel() == "tau_p [s]"
+    assert texts_outside(fig) == []
+    assert "![fig_sweep](fig_sweep.png)" in (out / "study.md").read_text()
+
+
+def test_sampled_figures_with_a_five_parameter_quantity(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any]) -> None:
+    _, caught = run_study(tmp_path, fmu_dir, FIVE)
+    assert caught == [], [str(w.message) for w in caught]
+    figs = [f for f in kept_figures if f is not None]
+    assert len(figs) == 2  # the CDFs and the radius share
+    for fig in figs:
+        assert texts_outside(fig) == []
+    cdf = figs[0]
+    for ax in axes_of(cdf):
+        leg = ax.get_legend()
+        assert leg is not None
+        # Below the panel, not over the curves.
+        cdf.canvas.draw()
+        assert leg.get_window_extent().y1 <= ax.get_window_extent().y0 + 1
