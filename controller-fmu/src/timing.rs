@@ -184,13 +184,15 @@ impl Timing {
         self.samples = if self.period > 0.0 {
             // Instants skipped by a long step are not made up for later.
             let k = ((p.t - self.first) / self.period + 1e-6).floor();
+            // Saturating: a step of 1e300 s over a 1-ms period is a count no u64 holds (the
+            // cast saturates at u64::MAX, and one more must not overflow).
             if k.is_finite() && k >= 0.0 {
-                k as u64 + 1
+                (k as u64).saturating_add(1)
             } else {
-                self.samples + 1
+                self.samples.saturating_add(1)
             }
         } else {
-            self.samples + 1
+            self.samples.saturating_add(1)
         };
     }
 
