@@ -45,6 +45,13 @@ fn fmu(id: &str) -> PathBuf {
             let text = text.replace(" A=\"", " a=\"").replace(" K=\"", " k=\"");
             let lines: Vec<String> = text
                 .lines()
+                // Nor does it read an <Annotation>'s content (ours lists the platforms inside).
+                .filter(|l| {
+                    let t = l.trim_start();
+                    !(t.starts_with("<Annotations>")
+                        || t.starts_with("<Annotation ")
+                        || t.starts_with("</Annotations>"))
+                })
                 .map(|l| {
                     if l.trim_start().starts_with("<Float64 ") {
                         strip_attributes(l, &["quantity", "unit", "displayUnit", "nominal"])
