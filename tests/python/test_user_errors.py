@@ -138,30 +138,48 @@ def test_xtask_help_describes_every_command_without_building() -> None:
 
 
 def test_cargo_xtask_says_when_it_waits_for_the_build_lock(tmp_path: Path) -> None:
-    """While another cargo command holds the build directory's lock, `cargo xtask` says that it
-    is waiting (cargo's own line), instead of sitting silent."""
+    """While another cargo command holds the build lock of target/ (a release build here),
+    `cargo xtask fmus` does not sit silent: xtask itself builds in target/xtask, and the build it
+    runs says cargo's "Blocking waiting for file lock"; once the lock is free it goes on."""
     import fcntl
     import threading
     import time
-    lock = ROOT / "target" / "debug" / ".cargo-lock"
+    subprocess.run(["cargo", "xtask", "--help"], cwd=ROOT, capture_output=True, timeout=600)  # xtask built
+    # A debug build elsewhere (cargo test, cargo build) holds target/debug: xtask does not wait
+    # for it at all.
+    debug_lock = ROOT / "target" / "debug" / ".cargo-lock"
+    debug_lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(debug_lock, "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        try:
+            r = subprocess.run(["cargo", "xtask", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        finally:
+            fcntl.flock(held, fcntl.LOCK_UN)
+    assert r.returncode == 0 and "cargo xtask" in r.stdout
+    lock = ROOT / "target" / "release" / ".cargo-lock"
     lock.parent.mkdir(parents=True, exist_ok=True)
     with open(lock, "a") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
-        p = subprocess.Popen(["cargo", "xtask", "--help"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        p = subprocess.Popen(["cargo", "xtask", "fmus", "--platforms", "linux"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
         said: list[str] = []
-        # A reader thread, so that a silent cargo cannot hang the test: it waits 60 s at most.
+        # A reader thread, so that a silent cargo cannot hang the test: it waits 120 s at most.
         reader = threading.Thread(target=lambda: said.extend(iter(p.stderr.readline, "")), daemon=True)  # type: ignore[union-attr]
         reader.start()
         try:
-            deadline = time.monotonic() + 60
+            deadline = time.monotonic() + 120
             while time.monotonic() < deadline and "Blocking" not in "".join(said):
                 time.sleep(0.2)
             assert "Blocking waiting for file lock" in "".join(said), said
+            assert p.poll() is None, "it waits for the lock rather than failing"
         finally:
             fcntl.flock(held, fcntl.LOCK_UN)
             try:
-                p.wait(timeout=120)
+                p.wait(timeout=600)
             finally:
                 if p.poll() is None:
                     p.kill()
-    assert p.returncode == 0
+    assert p.returncode == 0, "".join(said)[-2000:]
+    # It rebuilt Linux-only FMUs into target/fmu: put the full set back for the tests after this.
+    r = subprocess.run(["cargo", "xtask", "fmus"], cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-2000:]
