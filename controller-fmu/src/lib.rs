@@ -15,6 +15,7 @@ use heli::control::{
     Adaptation, ControlOutput, ControllerConfig, Estimates, GLaw, Gains, Law, Measurement,
 };
 use heli::plant::PlantParams;
+use heli::projection::Projection;
 use heli::reference::{RefKind, RefSample, Reference};
 use heli::rig::{VelocityEstimator, VelocitySource};
 use heli::{at, Vec2, Vec5};
@@ -230,10 +231,22 @@ fn config(v: &Values) -> Result<ControllerConfig, String> {
             ));
         }
     };
+    let p_nom = nominal(v);
+    let projection = if v.b(vr::PROJECTION) {
+        Some(Projection::new(
+            &Estimates::nominal(&p_nom),
+            v.r(vr::W_HAT_RADIUS),
+            v.r(vr::G_HAT_RADIUS_FRACTION),
+            v.r(vr::PROJECTION_TOLERANCE),
+        )?)
+    } else {
+        None
+    };
     Ok(ControllerConfig {
         law,
         g_law,
         freeze_when_saturated: v.b(vr::FREEZE_WHEN_SATURATED),
+        projection,
         gains: Gains {
             c: Vec2::new(v.r(vr::C_THETA), v.r(vr::C_PSI)),
             k: Vec2::new(v.r(vr::K_THETA), v.r(vr::K_PSI)),
@@ -250,7 +263,7 @@ fn config(v: &Values) -> Result<ControllerConfig, String> {
             sigma: v.r(vr::SIGMA),
             v_max: Vec2::new(v.r(vr::VP_MAX), v.r(vr::VY_MAX)),
         },
-        p_nom: nominal(v),
+        p_nom,
     })
 }
 
@@ -397,12 +410,19 @@ impl FmuModel for Controller {
         write_estimates(v, &est);
         v.set_i(vr::REFUSED_UPDATES, 0);
         log.event(format!(
-            "initialized: law {:?}, g_law {:?}, freeze_when_saturated {}, sigma {} (paper's lower bound {:.4})",
+            "initialized: law {:?}, g_law {:?}, freeze_when_saturated {}, sigma {} (paper's lower bound {:.4}), {}",
             cfg.law,
             cfg.g_law,
             cfg.freeze_when_saturated,
             cfg.gains.sigma,
-            cfg.gains.sigma_lower_bound()
+            cfg.gains.sigma_lower_bound(),
+            match &cfg.projection {
+                Some(p) => format!(
+                    "projection onto |W_hat - W0| <= {} and |g_hat - g0| <= {:.4} (boundary layer {})",
+                    p.w_radius, p.g_radius, p.tolerance
+                ),
+                None => "no projection".to_string(),
+            }
         ));
         Ok(())
     }
@@ -512,7 +532,7 @@ impl FmuModel for Controller {
             ramp,
         };
         let mode = self.mode_at(me, &ad, &est, &out);
-        let (dw, dg) = ad.rates(mode, &out);
+        let (dw, dg) = ad.rates(mode, &est, &out);
         // Everything is computed before anything is written: a failure changes nothing.
         let z = if me {
             let m = measurement(v);
@@ -703,7 +723,7 @@ impl FmuModel for Controller {
             ramp: self.ramp_in_use(),
         };
         let mode = self.mode_at(me, &ad, &est, &j.out);
-        let jr = ad.rates_jacobian(mode, &j, &m);
+        let jr = ad.rates_jacobian(mode, &est, &j, &m);
         let n = KNOWNS.len();
         let mut data = vec![0.0; UNKNOWNS.len() * n];
         for (k, d) in data.iter_mut().enumerate() {

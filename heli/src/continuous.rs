@@ -281,12 +281,16 @@ impl ContinuousAdaptation<'_> {
         }
     }
 
-    /// The rates in `mode`.
-    pub fn rates(&self, mode: Mode, out: &ControlOutput) -> (Mat5x2, Mat2) {
+    /// The rates in `mode`, projected if the configuration says so.
+    pub fn rates(&self, mode: Mode, est: &Estimates, out: &ControlOutput) -> (Mat5x2, Mat2) {
         if mode == Mode::Adapting {
             let (dw, dg) = self.raw_rates(out);
             let f = self.factor(out.s.norm());
-            (dw * f, dg * f)
+            let (dw, dg) = (dw * f, dg * f);
+            match &self.cfg.projection {
+                Some(p) => p.rates(&self.cfg.gains, est, &dw, &dg),
+                None => (dw, dg),
+            }
         } else {
             (Mat5x2::zeros(), Mat2::zeros())
         }
@@ -349,6 +353,29 @@ impl ContinuousAdaptation<'_> {
     /// Partials of the rates with respect to [`KNOWNS`], in `mode`: rows are Ŵ's 10 entries then
     /// ĝ0's 4 (column-major, like the states).
     pub fn rates_jacobian(
+        &self,
+        mode: Mode,
+        est: &Estimates,
+        j: &OutputJacobian,
+        m: &Measurement,
+    ) -> SMatrix<f64, 14, KNOWNS> {
+        let mut d = self.unprojected_rates_jacobian(mode, j, m);
+        if let (Mode::Adapting, Some(p)) = (mode, &self.cfg.projection) {
+            let (dw, dg) = self.raw_rates(&j.out);
+            let f = self.factor(j.out.s.norm());
+            p.rates_jacobian(
+                &self.cfg.gains,
+                est,
+                (&(dw * f), &(dg * f)),
+                &mut d,
+                |k| (K_W..K_G).contains(&k).then(|| k - K_W),
+                |k| (K_G..KNOWNS).contains(&k).then(|| k - K_G),
+            );
+        }
+        d
+    }
+
+    fn unprojected_rates_jacobian(
         &self,
         mode: Mode,
         j: &OutputJacobian,
@@ -509,6 +536,7 @@ mod tests {
         };
         let reference = Reference::paper_default();
         let mut checked = 0;
+        let mut projected = 0;
         for _ in 0..300 {
             let m = Measurement {
                 x: Vec2::new(0.5 * lcg(seed), 0.8 * lcg(seed)),
@@ -520,22 +548,39 @@ mod tests {
             est.g += Mat2::from_fn(|_, _| 0.05 * lcg(seed));
             let j = cfg.output_jacobian(&est, &m, &r).unwrap();
             let x0 = pack(&m, &r, &est);
+            // Whether the projection acts (on Ŵ, on ĝ0) at a point.
+            let projecting = |e: &Estimates, o: &ControlOutput| match &cfg.projection {
+                Some(p) => {
+                    let (dw, dg) = ad.raw_rates(o);
+                    let f = ad.factor(o.s.norm());
+                    p.active(&cfg.gains, e, &(dw * f), &(dg * f))
+                }
+                None => [false; 2],
+            };
             let rates = |v: &[f64; KNOWNS]| {
                 let (m, r, e) = unpack(v);
                 let o = cfg.output(&e, &m, &r).unwrap();
-                let (dw, dg) = ad.rates(Mode::Adapting, &o);
-                (o, dw, dg)
+                let (dw, dg) = ad.rates(Mode::Adapting, &e, &o);
+                (o, dw, dg, projecting(&e, &o))
             };
-            let jr = ad.rates_jacobian(Mode::Adapting, &j, &m);
+            let here = projecting(&est, &j.out);
+            if here.iter().any(|a| *a) {
+                projected += 1;
+            }
+            let jr = ad.rates_jacobian(Mode::Adapting, &est, &j, &m);
             for k in 0..KNOWNS {
                 let h = 1e-7 * (1.0 + x0[k].abs());
                 let (mut a, mut b) = (x0, x0);
                 a[k] += h;
                 b[k] -= h;
-                let (oa, wa, ga) = rates(&a);
-                let (ob, wb, gb) = rates(&b);
-                // Skip points where the clamp or sign(s) switches inside the stencil.
+                let (oa, wa, ga, pa) = rates(&a);
+                let (ob, wb, gb, pb) = rates(&b);
+                // Skip points where the clamp, sign(s) or the projection switches inside the
+                // stencil.
                 if oa.saturated != ob.saturated || oa.saturated != j.out.saturated {
+                    continue;
+                }
+                if pa != here || pb != here {
                     continue;
                 }
                 if cfg.law == Law::Smc && oa.s.map(f64::signum) != ob.s.map(f64::signum) {
@@ -574,6 +619,9 @@ mod tests {
             }
         }
         assert!(checked > 3000, "{checked} columns compared");
+        if cfg.projection.is_some() {
+            assert!(projected > 30, "the projection acted at {projected} points");
+        }
     }
 
     #[test]
@@ -587,6 +635,17 @@ mod tests {
             check_law(cfg, ramp, &mut seed);
             cfg.g_law = GLaw::AsPrinted;
         }
+        // Projection onto balls small enough that the random estimates reach their boundary
+        // layers.
+        let est0 = Estimates::nominal(&cfg.p_nom);
+        cfg.projection = Some(crate::projection::Projection::new(&est0, 0.12, 0.1, 0.5).unwrap());
+        for ramp in [0.0, 0.5] {
+            check_law(cfg, ramp, &mut seed);
+            cfg.g_law = GLaw::Transposed;
+            check_law(cfg, ramp, &mut seed);
+            cfg.g_law = GLaw::AsPrinted;
+        }
+        cfg.projection = None;
         cfg.law = Law::Smc;
         check_law(cfg, 0.0, &mut seed);
     }

@@ -1,6 +1,7 @@
 //! Conventional SMC, eq. (4), and the smooth robust adaptive SMC (SRASMC), eq. (11).
 
 use crate::plant::{f0, g0, phi, saturate, w_matrix, PlantParams};
+use crate::projection::Projection;
 use crate::reference::RefSample;
 use crate::{Mat2, Mat5x2, Vec2, Vec5};
 use serde::{Deserialize, Serialize};
@@ -252,6 +253,8 @@ pub struct ControllerConfig {
     pub law: Law,
     pub g_law: GLaw,
     pub freeze_when_saturated: bool,
+    /// Parameter projection of the estimates (`crate::projection`); `None` is the paper's law.
+    pub projection: Option<Projection>,
     pub gains: Gains,
     pub p_nom: PlantParams,
 }
@@ -262,6 +265,7 @@ impl ControllerConfig {
             law: Law::Srasmc,
             g_law: GLaw::AsPrinted,
             freeze_when_saturated: false,
+            projection: None,
             gains: Gains::PAPER,
             p_nom: PlantParams::NOMINAL,
         }
@@ -283,7 +287,8 @@ impl ControllerConfig {
     }
 
     /// Integrate the adaptation law over a step of length `h` under zero-order hold: with `phi`,
-    /// `s` and `u` held, the rates are constant, so one Euler update is the exact integral.
+    /// `s` and `u` held, the rates are constant, so one Euler update is the exact integral
+    /// (with projection, whose rates depend on the estimates, it is Euler's first-order step).
     pub fn adapt(
         &self,
         est: &mut Estimates,
@@ -301,8 +306,20 @@ impl ControllerConfig {
             return Adaptation::DeadZone;
         }
         let (dw, dg) = adaptation_rates(&self.gains, self.g_law, &out.phi, &out.s, &out.u);
-        let w = est.w + dw * h;
-        let g = est.g + dg * h;
+        let (dw, dg) = match &self.projection {
+            Some(p) => p.rates(&self.gains, est, &dw, &dg),
+            None => (dw, dg),
+        };
+        let mut next = Estimates {
+            w: est.w + dw * h,
+            g: est.g + dg * h,
+        };
+        if let Some(p) = &self.projection {
+            // Euler on the projected rates can step just past the outer ball; the Euclidean
+            // projection puts it back, so that the bound holds at every communication point.
+            next = p.clamp(&next).0;
+        }
+        let Estimates { w, g } = next;
         let finite = w.iter().chain(g.iter()).all(|v| v.is_finite());
         let det = g.determinant();
         // The update moves ĝ0 along a straight line over the step; a sign change of the
@@ -467,6 +484,47 @@ mod tests {
             cfg.adapt(&mut est, &out, 1e-3, 1e-6),
             Adaptation::FrozenSaturated
         );
+    }
+
+    #[test]
+    fn projected_update_is_euler_on_the_projected_rates_then_the_ball() {
+        let mut cfg = ControllerConfig::paper();
+        let est0 = Estimates::nominal(&cfg.p_nom);
+        let p = Projection::new(&est0, 0.5, 0.5, 0.2).unwrap();
+        cfg.projection = Some(p);
+        let out = ControlOutput {
+            u: Vec2::new(10.0, -8.0),
+            saturated: false,
+            s: Vec2::new(0.3, -0.2),
+            e: Vec2::zeros(),
+            phi: Vec5::new(1.0, 0.5, 0.2, -0.25, 0.1),
+        };
+        let mut est = est0;
+        let mut projected_steps = 0;
+        for _ in 0..2000 {
+            let before = est;
+            assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+            let (dw, dg) = adaptation_rates(&cfg.gains, cfg.g_law, &out.phi, &out.s, &out.u);
+            let (pw, pg) = p.rates(&cfg.gains, &before, &dw, &dg);
+            if (pw - dw).norm() > 0.0 || (pg - dg).norm() > 0.0 {
+                projected_steps += 1;
+            }
+            let (expect, _) = p.clamp(&Estimates {
+                w: before.w + pw * 1e-3,
+                g: before.g + pg * 1e-3,
+            });
+            assert_eq!(est, expect);
+            assert!((est.w - est0.w).norm() <= 0.5 * (1.0 + 1e-12));
+            assert!((est.g - est0.g).norm() <= p.g_radius * (1.0 + 1e-12));
+        }
+        assert!(projected_steps > 1000, "{projected_steps}");
+        // Without projection the same updates leave both balls far behind.
+        let mut free = est0;
+        let paper = ControllerConfig::paper();
+        for _ in 0..2000 {
+            paper.adapt(&mut free, &out, 1e-3, 1e-6);
+        }
+        assert!((free.w - est0.w).norm() > 10.0);
     }
 
     #[test]

@@ -12,6 +12,7 @@ pub mod continuous;
 pub mod control;
 pub mod integrator;
 pub mod plant;
+pub mod projection;
 pub mod reference;
 pub mod rig;
 
