@@ -10,7 +10,7 @@
 mod timing;
 
 use fmi_export::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log, Values};
-use heli::continuous::{self, ContinuousAdaptation, Mode};
+use heli::continuous::{self, ContinuousAdaptation, Mode, OutputJacobian};
 use heli::control::{
     Adaptation, ControlOutput, ControllerConfig, Estimates, GLaw, Gains, Law, Measurement,
 };
@@ -33,6 +33,8 @@ pub struct Controller {
     cfg: ControllerConfig,
     reference: Option<Reference>,
     est: Estimates,
+    /// The augmented error's auxiliary state (Co-Simulation; in Model Exchange the host owns it).
+    xi: Vec2,
     /// `|det ĝ0|` below which an adaptation update is refused.
     det_min: f64,
     /// The output computed at the current communication point (what the step holds).
@@ -95,6 +97,9 @@ const W_HAT: [u32; 10] = [
     vr::W_HAT_5_2,
 ];
 const G_HAT: [u32; 4] = [vr::G_HAT_1_1, vr::G_HAT_2_1, vr::G_HAT_1_2, vr::G_HAT_2_2];
+/// The augmented error's auxiliary state and its rate.
+const XI: [u32; 2] = [vr::XI_THETA, vr::XI_PSI];
+const DER_XI: [u32; 2] = [vr::DER_XI_THETA, vr::DER_XI_PSI];
 /// Their rates, in the same order.
 const DER_W_HAT: [u32; 10] = [
     vr::DER_W_HAT_1_1,
@@ -141,8 +146,10 @@ const KNOWNS: [u32; continuous::KNOWNS] = [
     G_HAT[1],
     G_HAT[2],
     G_HAT[3],
+    XI[0],
+    XI[1],
 ];
-const UNKNOWNS: [u32; 22] = [
+const UNKNOWNS: [u32; 24] = [
     vr::VP,
     vr::VY,
     vr::S_THETA,
@@ -165,6 +172,8 @@ const UNKNOWNS: [u32; 22] = [
     DER_G_HAT[1],
     DER_G_HAT[2],
     DER_G_HAT[3],
+    DER_XI[0],
+    DER_XI[1],
 ];
 
 fn read_estimates(v: &Values) -> Estimates {
@@ -179,6 +188,15 @@ fn read_estimates(v: &Values) -> Estimates {
         *x = v.r(*r);
     }
     est
+}
+
+fn read_xi(v: &Values) -> Vec2 {
+    Vec2::new(v.r(XI[0]), v.r(XI[1]))
+}
+
+fn write_xi(v: &mut Values, xi: &Vec2) {
+    v.set_r(XI[0], xi.x);
+    v.set_r(XI[1], xi.y);
 }
 
 fn measurement(v: &Values) -> Measurement {
@@ -246,6 +264,7 @@ fn config(v: &Values) -> Result<ControllerConfig, String> {
         law,
         g_law,
         freeze_when_saturated: v.b(vr::FREEZE_WHEN_SATURATED),
+        augmented_error: v.b(vr::AUGMENTED_ERROR),
         projection,
         gains: Gains {
             c: Vec2::new(v.r(vr::C_THETA), v.r(vr::C_PSI)),
@@ -368,6 +387,7 @@ impl FmuModel for Controller {
             reference: None,
             det_min: ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs(),
             est,
+            xi: Vec2::zeros(),
             last: ControlOutput::default(),
             refused: 0,
             mode: Mode::DeadZone,
@@ -396,6 +416,7 @@ impl FmuModel for Controller {
             cfg,
             reference: reference_source(v)?,
             est,
+            xi: Vec2::zeros(),
             det_min,
             last: ControlOutput::default(),
             refused: 0,
@@ -408,12 +429,14 @@ impl FmuModel for Controller {
             timing,
         };
         write_estimates(v, &est);
+        write_xi(v, &Vec2::zeros());
         v.set_i(vr::REFUSED_UPDATES, 0);
         log.event(format!(
-            "initialized: law {:?}, g_law {:?}, freeze_when_saturated {}, sigma {} (paper's lower bound {:.4}), {}",
+            "initialized: law {:?}, g_law {:?}, freeze_when_saturated {}, augmented_error {}, sigma {} (paper's lower bound {:.4}), {}",
             cfg.law,
             cfg.g_law,
             cfg.freeze_when_saturated,
+            cfg.augmented_error,
             cfg.gains.sigma,
             cfg.gains.sigma_lower_bound(),
             match &cfg.projection {
@@ -503,6 +526,7 @@ impl FmuModel for Controller {
         v.set_b(vr::SATURATED, out.saturated);
         if ctx.initializing {
             write_estimates(v, &est);
+            write_xi(v, &Vec2::zeros());
         }
         self.last = out;
         Ok(())
@@ -519,10 +543,10 @@ impl FmuModel for Controller {
         };
         let me = ctx.interface == Interface::ModelExchange;
         // The estimates `calculate` used for the current output.
-        let est = if ctx.initializing || me {
-            read_estimates(v)
+        let (est, xi) = if ctx.initializing || me {
+            (read_estimates(v), read_xi(v))
         } else {
-            self.est
+            (self.est, self.xi)
         };
         let out = self.last;
         let ad = ContinuousAdaptation {
@@ -531,8 +555,10 @@ impl FmuModel for Controller {
             det_sign: self.det_sign,
             ramp,
         };
-        let mode = self.mode_at(me, &ad, &est, &out);
-        let (dw, dg) = ad.rates(mode, &est, &out);
+        let view = cfg.adaptation_view(&out, &xi);
+        let mode = self.mode_at(me, &ad, &est, &view);
+        let (dw, dg) = ad.rates(mode, &est, &view);
+        let dxi = cfg.xi_rate(&est, &out, &xi);
         // Everything is computed before anything is written: a failure changes nothing.
         let z = if me {
             let m = measurement(v);
@@ -544,11 +570,15 @@ impl FmuModel for Controller {
                 continuous::unclamped(cfg, &est, &m, &r)
                     .map_err(|e| format!("no finite control output ({e:?}) at t = {t}"))?
             };
-            Some(ad.indicators(mode, &est, &out, &raw))
+            Some(ad.indicators(mode, &est, &view, &raw))
         } else {
             None
         };
-        let finite = dw.iter().chain(dg.iter()).all(|x| x.is_finite());
+        let finite = dw
+            .iter()
+            .chain(dg.iter())
+            .chain(dxi.iter())
+            .all(|x| x.is_finite());
         if me && !finite {
             return Err(format!("the adaptation rates are not finite at t = {t}"));
         }
@@ -561,15 +591,16 @@ impl FmuModel for Controller {
         }
         // In Co-Simulation the step refuses such an update (refused_updates); the rates shown
         // are then 0, because a value table never holds a non-finite number.
-        let (dw, dg) = if finite {
-            (dw, dg)
+        let (dw, dg, dxi) = if finite {
+            (dw, dg, dxi)
         } else {
-            (heli::Mat5x2::zeros(), heli::Mat2::zeros())
+            (heli::Mat5x2::zeros(), heli::Mat2::zeros(), Vec2::zeros())
         };
         for (r, x) in DER_W_HAT
             .iter()
             .zip(dw.iter())
             .chain(DER_G_HAT.iter().zip(dg.iter()))
+            .chain(DER_XI.iter().zip(dxi.iter()))
         {
             v.set_r(*r, *x);
         }
@@ -618,6 +649,7 @@ impl FmuModel for Controller {
         log: &mut Log,
     ) -> Result<EventUpdate, String> {
         let est = read_estimates(v);
+        let xi = read_xi(v);
         if self.timing.sampled() && self.timing.due(t) {
             // A sample instant (a time event): the controller reads its inputs, computes and
             // holds its output until the next one; everything is computed before it is kept.
@@ -640,7 +672,7 @@ impl FmuModel for Controller {
             ramp: self.ramp_in_use(),
         };
         let before = self.mode;
-        let mode = ad.mode(before, &est, &out);
+        let mode = ad.mode(before, &est, &self.cfg.adaptation_view(&out, &xi));
         if mode == Mode::Refused && before != Mode::Refused {
             if self.refused == 0 {
                 log.warning(format!(
@@ -689,7 +721,8 @@ impl FmuModel for Controller {
         let me = ctx.interface == Interface::ModelExchange;
         if self.timing.active() && me {
             // Between time events everything but the reference is held: the output and the
-            // adaptation rates do not depend on the inputs or the states.
+            // adaptation rates do not depend on the inputs; they depend on the states only
+            // through the projection and the auxiliary state's own dynamics.
             let n = KNOWNS.len();
             let mut data = vec![0.0; UNKNOWNS.len() * n];
             if self.reference.is_none() {
@@ -698,6 +731,25 @@ impl FmuModel for Controller {
                         *d = 1.0;
                     }
                 }
+            }
+            let est = read_estimates(v);
+            let xi = read_xi(v);
+            let ad = ContinuousAdaptation {
+                cfg: &self.cfg,
+                det_min: self.det_min,
+                det_sign: self.det_sign,
+                ramp: self.ramp_in_use(),
+            };
+            let out = self.last;
+            let jr = ad.held_rates_jacobian(self.mode, &est, &self.cfg.adaptation_view(&out, &xi));
+            let jxi = self.cfg.xi_rate_jacobian(&est, &OutputJacobian::held(out));
+            for (k, d) in data.iter_mut().enumerate().skip(8 * n) {
+                let (row, col) = (k / n, k % n);
+                *d = if row < 22 {
+                    at(&jr, row - 8, col)
+                } else {
+                    at(&jxi, row - 22, col)
+                };
             }
             return Ok(Jacobian {
                 unknowns: &UNKNOWNS,
@@ -708,7 +760,11 @@ impl FmuModel for Controller {
         if self.timing.active() {
             return Err("partial derivatives are not provided for a sampled controller in Co-Simulation (sample_period, output_delay or velocity_source set): its output is held, delayed or filtered, not a function of the current inputs".into());
         }
-        let est = if me { read_estimates(v) } else { self.est };
+        let (est, xi) = if me {
+            (read_estimates(v), read_xi(v))
+        } else {
+            (self.est, self.xi)
+        };
         let m = measurement(v);
         let external = self.reference.is_none();
         let r = reference_at(&self.reference, v, ctx.time);
@@ -722,8 +778,10 @@ impl FmuModel for Controller {
             det_sign: self.det_sign,
             ramp: self.ramp_in_use(),
         };
-        let mode = self.mode_at(me, &ad, &est, &j.out);
-        let jr = ad.rates_jacobian(mode, &est, &j, &m);
+        let jv = self.cfg.adaptation_view_jacobian(&j, &xi);
+        let mode = self.mode_at(me, &ad, &est, &jv.out);
+        let jr = ad.rates_jacobian(mode, &est, &jv, &m);
+        let jxi = self.cfg.xi_rate_jacobian(&est, &j);
         let n = KNOWNS.len();
         let mut data = vec![0.0; UNKNOWNS.len() * n];
         for (k, d) in data.iter_mut().enumerate() {
@@ -743,7 +801,8 @@ impl FmuModel for Controller {
                         0.0
                     }
                 }
-                _ => at(&jr, row - 8, col),
+                8..=21 => at(&jr, row - 8, col),
+                _ => at(&jxi, row - 22, col),
             };
         }
         Ok(Jacobian {
@@ -759,7 +818,12 @@ impl FmuModel for Controller {
                 log.warning(w);
             }
         }
-        let outcome = self.cfg.adapt(&mut self.est, &self.last, h, self.det_min);
+        let outcome = self
+            .cfg
+            .adapt(&mut self.est, &mut self.xi, &self.last, h, self.det_min);
+        if self.cfg.augmented_error {
+            write_xi(v, &self.xi);
+        }
         if outcome == Adaptation::Refused {
             if self.refused == 0 {
                 log.warning(format!(
@@ -806,18 +870,32 @@ mod tests {
         // Row-major like FMI 3.0 arrays, so that both standards share one state vector.
         let mut states: Vec<u32> = W_HAT.iter().chain(G_HAT.iter()).copied().collect();
         states.sort();
+        states.extend(XI);
         assert_eq!(md::STATES, states.as_slice());
         let mut ders: Vec<u32> = DER_W_HAT.iter().chain(DER_G_HAT.iter()).copied().collect();
         ders.sort();
+        ders.extend(DER_XI);
         assert_eq!(md::DERIVATIVES, ders.as_slice());
-        for (s, d) in md::STATES.iter().zip(md::DERIVATIVES) {
-            let k = W_HAT
+        let all = || W_HAT.iter().chain(G_HAT.iter()).chain(XI.iter());
+        let all_der = || {
+            DER_W_HAT
                 .iter()
-                .chain(G_HAT.iter())
-                .position(|x| x == s)
-                .unwrap();
-            assert_eq!(DER_W_HAT.iter().chain(DER_G_HAT.iter()).nth(k), Some(d));
+                .chain(DER_G_HAT.iter())
+                .chain(DER_XI.iter())
+        };
+        for (s, d) in md::STATES.iter().zip(md::DERIVATIVES) {
+            let k = all().position(|x| x == s).unwrap();
+            assert_eq!(all_der().nth(k), Some(d));
         }
+        // The Jacobian's knowns and unknowns list the states and rates in heli's order.
+        assert_eq!(
+            &KNOWNS[continuous::K_W..],
+            all().copied().collect::<Vec<_>>().as_slice()
+        );
+        assert_eq!(
+            &UNKNOWNS[8..],
+            all_der().copied().collect::<Vec<_>>().as_slice()
+        );
     }
 
     #[test]

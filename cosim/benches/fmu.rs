@@ -168,6 +168,7 @@ fn benches(c: &mut Criterion) {
     let cfg = ControllerConfig::paper();
     let mut est = Estimates::nominal(&cfg.p_nom);
     let det_min = 1e-3 * est.g.determinant().abs();
+    let mut xi = Vec2::zeros();
     let reference = Reference {
         kind: RefKind::MinimumJerk,
         target: Vec2::new(0.3, 0.5),
@@ -186,7 +187,7 @@ fn benches(c: &mut Criterion) {
             let out = cfg
                 .output(&est, black_box(&m), &reference.at(tk % 2.0))
                 .unwrap();
-            cfg.adapt(&mut est, &out, H, det_min);
+            cfg.adapt(&mut est, &mut xi, &out, H, det_min);
             tk += H;
             black_box(out.u);
         })

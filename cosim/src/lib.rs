@@ -39,6 +39,9 @@ pub const ESTIMATES: [&str; 14] = [
     "g_hat_2_2",
 ];
 
+/// The augmented error's auxiliary state: recorded always, in a CSV only for runs that use it.
+pub const AUXILIARY: [&str; 2] = ["xi_theta", "xi_psi"];
+
 /// The two imported FMUs.
 pub struct Pair {
     pub plant: Fmu,
@@ -178,6 +181,7 @@ pub fn record(pair: &Pair, spec: &RunSpec) -> Result<Recorded, String> {
     let rec_names: Vec<&str> = CONTROLLER_OUT
         .iter()
         .chain(ESTIMATES.iter())
+        .chain(AUXILIARY.iter())
         .copied()
         .collect();
     let rec_vr = pair.controller.vrs(&rec_names)?;
@@ -280,6 +284,9 @@ pub fn simulate(pair: &Pair, spec: &RunSpec) -> Result<Columns, String> {
     if spec.law == "srasmc" {
         names.extend(ESTIMATES);
         names.extend(["adapting", "refused_updates"]);
+        if spec.controller.get("augmented_error") == Some(&Value::Boolean(true)) {
+            names.extend(AUXILIARY);
+        }
     }
     let data = names
         .iter()

@@ -42,6 +42,7 @@ pub fn time_grid(start: f64, stop: f64, h: f64) -> Vec<f64> {
 pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<()> {
     let mut est = Estimates::nominal(&s.controller.p_nom);
     let det_min = ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs();
+    let mut xi = Vec2::zeros();
     let mut state = PlantState::default();
     // The FMUs' clock after a step is the master's point plus the step (which can differ from
     // the next grid point in the last bit); the controller's reference is evaluated on it.
@@ -61,7 +62,7 @@ pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<(
             None => break,
         };
         let h = next - t;
-        s.controller.adapt(&mut est, &out, h, det_min);
+        s.controller.adapt(&mut est, &mut xi, &out, h, det_min);
         let (u, _) = crate::plant::saturate(&out.u, &s.v_max_plant);
         let inputs = StepInputs {
             params: &s.plant,

@@ -6,6 +6,8 @@
 //! function of its arguments; what Co-Simulation decides per step (dead zone, frozen while
 //! saturated, refused near a singular ĝ0) becomes a [`Mode`] that changes only at events.
 
+#[cfg(test)]
+use crate::control::Gains;
 use crate::control::{
     ControlError, ControlOutput, ControllerConfig, Estimates, GLaw, Law, Measurement,
 };
@@ -77,12 +79,13 @@ pub fn phi_jacobian(x: &Vec2, dx: &Vec2) -> SMatrix<f64, 5, 3> {
 
 /// The controller's knowns, in this order: the measurement (theta, psi, dtheta, dpsi), the
 /// reference (theta_r, psi_r, dtheta_r, dpsi_r, ddtheta_r, ddpsi_r), then the states Ŵ (10,
-/// column-major) and ĝ0 (4, column-major).
-pub const KNOWNS: usize = 24;
+/// column-major), ĝ0 (4, column-major) and the augmented error's auxiliary state xi (2).
+pub const KNOWNS: usize = 26;
 pub const K_MEAS: usize = 0;
 pub const K_REF: usize = 4;
 pub const K_W: usize = 10;
 pub const K_G: usize = 20;
+pub const K_XI: usize = 24;
 
 /// d(something 2-vector)/d(knowns).
 pub type Row2 = SMatrix<f64, 2, KNOWNS>;
@@ -93,6 +96,8 @@ pub struct OutputJacobian {
     pub out: ControlOutput,
     /// d u / d knowns (clamped components have zero rows: the clamp is flat there).
     pub du: Row2,
+    /// d u_raw / d knowns (before the clamp).
+    pub du_raw: Row2,
     /// d s / d knowns.
     pub ds: Row2,
     /// d e / d knowns.
@@ -203,13 +208,64 @@ impl ControllerConfig {
             }
         };
         let gi = gain.try_inverse().ok_or(ControlError::SingularGain)?;
-        let mut du = -(gi * dv);
+        let du_raw = -(gi * dv);
+        let mut du = du_raw;
         for i in 0..2 {
             if u_raw[i].abs() > g.v_max[i] {
                 du.row_mut(i).fill(0.0);
             }
         }
-        Ok(OutputJacobian { out, du, ds, de })
+        Ok(OutputJacobian {
+            out,
+            du,
+            du_raw,
+            ds,
+            de,
+        })
+    }
+
+    /// [`ControllerConfig::adaptation_view`] with its partials: with `augmented_error` the
+    /// sliding variable the adaptation sees is `s - xi`.
+    pub fn adaptation_view_jacobian(&self, j: &OutputJacobian, xi: &Vec2) -> OutputJacobian {
+        let mut v = *j;
+        v.out = self.adaptation_view(&j.out, xi);
+        if self.augmented_error {
+            for i in 0..2 {
+                v.ds[(i, K_XI + i)] -= 1.0;
+            }
+        }
+        v
+    }
+
+    /// Partials of [`ControllerConfig::xi_rate`], `-K xi + g_hat (u - u_raw)`, along the knowns.
+    pub fn xi_rate_jacobian(&self, est: &Estimates, j: &OutputJacobian) -> Row2 {
+        let mut d = Row2::zeros();
+        if !self.augmented_error || self.law != Law::Srasmc {
+            return d;
+        }
+        let du = j.out.u - j.out.u_raw;
+        d += est.g * (j.du - j.du_raw);
+        for a in 0..2 {
+            d[(a, K_XI + a)] -= self.gains.k[a];
+            // d(g_hat du)_a / d g_hat_ab = du_b (column-major: g_hat_ab at a + 2 b).
+            for b in 0..2 {
+                d[(a, K_G + a + 2 * b)] += du[b];
+            }
+        }
+        d
+    }
+}
+
+impl OutputJacobian {
+    /// A held output (a sampled controller between its samples): it depends on nothing.
+    pub fn held(out: ControlOutput) -> Self {
+        Self {
+            out,
+            du: Row2::zeros(),
+            du_raw: Row2::zeros(),
+            ds: Row2::zeros(),
+            de: Row2::zeros(),
+        }
     }
 }
 
@@ -369,7 +425,31 @@ impl ContinuousAdaptation<'_> {
                 (&(dw * f), &(dg * f)),
                 &mut d,
                 |k| (K_W..K_G).contains(&k).then(|| k - K_W),
-                |k| (K_G..KNOWNS).contains(&k).then(|| k - K_G),
+                |k| (K_G..K_XI).contains(&k).then(|| k - K_G),
+            );
+        }
+        d
+    }
+
+    /// Partials of the rates when the output they are computed from is held: only the
+    /// projection makes them depend on the estimates.
+    pub fn held_rates_jacobian(
+        &self,
+        mode: Mode,
+        est: &Estimates,
+        out: &ControlOutput,
+    ) -> SMatrix<f64, 14, KNOWNS> {
+        let mut d = SMatrix::<f64, 14, KNOWNS>::zeros();
+        if let (Mode::Adapting, Some(p)) = (mode, &self.cfg.projection) {
+            let (dw, dg) = self.raw_rates(out);
+            let f = self.factor(out.s.norm());
+            p.rates_jacobian(
+                &self.cfg.gains,
+                est,
+                (&(dw * f), &(dg * f)),
+                &mut d,
+                |k| (K_W..K_G).contains(&k).then(|| k - K_W),
+                |k| (K_G..K_XI).contains(&k).then(|| k - K_G),
             );
         }
         d
@@ -497,18 +577,19 @@ mod tests {
     }
 
     /// Knowns as a flat vector, and back.
-    fn pack(m: &Measurement, r: &RefSample, est: &Estimates) -> [f64; KNOWNS] {
+    fn pack(m: &Measurement, r: &RefSample, est: &Estimates, xi: &Vec2) -> [f64; KNOWNS] {
         let mut v = [0.0; KNOWNS];
         let src = [
             m.x[0], m.x[1], m.dx[0], m.dx[1], r.x[0], r.x[1], r.dx[0], r.dx[1], r.ddx[0], r.ddx[1],
         ];
         v[..10].copy_from_slice(&src);
         v[10..20].copy_from_slice(est.w.as_slice());
-        v[20..].copy_from_slice(est.g.as_slice());
+        v[20..24].copy_from_slice(est.g.as_slice());
+        v[24..].copy_from_slice(xi.as_slice());
         v
     }
 
-    fn unpack(v: &[f64; KNOWNS]) -> (Measurement, RefSample, Estimates) {
+    fn unpack(v: &[f64; KNOWNS]) -> (Measurement, RefSample, Estimates, Vec2) {
         (
             Measurement {
                 x: Vec2::new(v[0], v[1]),
@@ -521,8 +602,9 @@ mod tests {
             },
             Estimates {
                 w: Mat5x2::from_column_slice(&v[10..20]),
-                g: Mat2::from_column_slice(&v[20..]),
+                g: Mat2::from_column_slice(&v[20..24]),
             },
+            Vec2::new(v[24], v[25]),
         )
     }
 
@@ -537,6 +619,7 @@ mod tests {
         let reference = Reference::paper_default();
         let mut checked = 0;
         let mut projected = 0;
+        let mut saturated = 0;
         for _ in 0..300 {
             let m = Measurement {
                 x: Vec2::new(0.5 * lcg(seed), 0.8 * lcg(seed)),
@@ -546,8 +629,9 @@ mod tests {
             let mut est = est0;
             est.w += Mat5x2::from_fn(|_, _| 0.05 * lcg(seed));
             est.g += Mat2::from_fn(|_, _| 0.05 * lcg(seed));
+            let xi = Vec2::new(0.05 * lcg(seed), 0.05 * lcg(seed));
             let j = cfg.output_jacobian(&est, &m, &r).unwrap();
-            let x0 = pack(&m, &r, &est);
+            let x0 = pack(&m, &r, &est, &xi);
             // Whether the projection acts (on Ŵ, on ĝ0) at a point.
             let projecting = |e: &Estimates, o: &ControlOutput| match &cfg.projection {
                 Some(p) => {
@@ -558,23 +642,29 @@ mod tests {
                 None => [false; 2],
             };
             let rates = |v: &[f64; KNOWNS]| {
-                let (m, r, e) = unpack(v);
+                let (m, r, e, xi) = unpack(v);
                 let o = cfg.output(&e, &m, &r).unwrap();
-                let (dw, dg) = ad.rates(Mode::Adapting, &e, &o);
-                (o, dw, dg, projecting(&e, &o))
+                let view = cfg.adaptation_view(&o, &xi);
+                let (dw, dg) = ad.rates(Mode::Adapting, &e, &view);
+                (o, dw, dg, projecting(&e, &view), cfg.xi_rate(&e, &o, &xi))
             };
-            let here = projecting(&est, &j.out);
+            let jv = cfg.adaptation_view_jacobian(&j, &xi);
+            let here = projecting(&est, &jv.out);
+            let jxi = cfg.xi_rate_jacobian(&est, &j);
+            if j.out.saturated {
+                saturated += 1;
+            }
             if here.iter().any(|a| *a) {
                 projected += 1;
             }
-            let jr = ad.rates_jacobian(Mode::Adapting, &est, &j, &m);
+            let jr = ad.rates_jacobian(Mode::Adapting, &est, &jv, &m);
             for k in 0..KNOWNS {
                 let h = 1e-7 * (1.0 + x0[k].abs());
                 let (mut a, mut b) = (x0, x0);
                 a[k] += h;
                 b[k] -= h;
-                let (oa, wa, ga, pa) = rates(&a);
-                let (ob, wb, gb, pb) = rates(&b);
+                let (oa, wa, ga, pa, xa) = rates(&a);
+                let (ob, wb, gb, pb, xb) = rates(&b);
                 // Skip points where the clamp, sign(s) or the projection switches inside the
                 // stencil.
                 if oa.saturated != ob.saturated || oa.saturated != j.out.saturated {
@@ -615,12 +705,21 @@ mod tests {
                         jr[(10 + i, k)]
                     );
                 }
+                let fdx = (xa - xb) / (2.0 * h);
+                assert!(
+                    (jxi.column(k) - fdx).norm() < 1e-5 * (1.0 + fdx.norm()),
+                    "dxi col {k}: {} vs {fdx}",
+                    jxi.column(k)
+                );
                 checked += 1;
             }
         }
         assert!(checked > 3000, "{checked} columns compared");
         if cfg.projection.is_some() {
             assert!(projected > 30, "the projection acted at {projected} points");
+        }
+        if cfg.augmented_error {
+            assert!(saturated > 30, "{saturated} saturated points");
         }
     }
 
@@ -645,7 +744,20 @@ mod tests {
             check_law(cfg, ramp, &mut seed);
             cfg.g_law = GLaw::AsPrinted;
         }
+        // The augmented error, with limits low enough that many points saturate (and with
+        // the projection, which then acts on the augmented error's rates).
+        cfg.augmented_error = true;
+        cfg.gains.v_max = Vec2::new(3.0, 2.0);
+        for ramp in [0.0, 0.5] {
+            check_law(cfg, ramp, &mut seed);
+            cfg.g_law = GLaw::Transposed;
+            check_law(cfg, ramp, &mut seed);
+            cfg.g_law = GLaw::AsPrinted;
+        }
         cfg.projection = None;
+        check_law(cfg, 0.0, &mut seed);
+        cfg.augmented_error = false;
+        cfg.gains.v_max = Gains::PAPER.v_max;
         cfg.law = Law::Smc;
         check_law(cfg, 0.0, &mut seed);
     }

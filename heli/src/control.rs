@@ -118,6 +118,8 @@ pub enum ControlError {
 pub struct ControlOutput {
     /// Voltages after clamping to `V_max`: what the plant receives and the adaptation uses.
     pub u: Vec2,
+    /// The voltages the law asked for, before clamping.
+    pub u_raw: Vec2,
     pub saturated: bool,
     pub s: Vec2,
     pub e: Vec2,
@@ -176,6 +178,7 @@ pub fn smc_control(
     let (u, saturated) = saturate(&raw, &gains.v_max);
     Ok(ControlOutput {
         u,
+        u_raw: raw,
         saturated,
         s,
         e,
@@ -207,6 +210,7 @@ pub fn srasmc_control(
     let (u, saturated) = saturate(&raw, &gains.v_max);
     Ok(ControlOutput {
         u,
+        u_raw: raw,
         saturated,
         s,
         e,
@@ -253,6 +257,8 @@ pub struct ControllerConfig {
     pub law: Law,
     pub g_law: GLaw,
     pub freeze_when_saturated: bool,
+    /// Adapt on the augmented error `s - xi` (see [`ControllerConfig::xi_rate`]).
+    pub augmented_error: bool,
     /// Parameter projection of the estimates (`crate::projection`); `None` is the paper's law.
     pub projection: Option<Projection>,
     pub gains: Gains,
@@ -265,6 +271,7 @@ impl ControllerConfig {
             law: Law::Srasmc,
             g_law: GLaw::AsPrinted,
             freeze_when_saturated: false,
+            augmented_error: false,
             projection: None,
             gains: Gains::PAPER,
             p_nom: PlantParams::NOMINAL,
@@ -286,10 +293,68 @@ impl ControllerConfig {
         }
     }
 
+    /// What the adaptation sees: the output with the sliding variable replaced by the
+    /// augmented error `s - xi` when `augmented_error` is set, the output itself otherwise.
+    pub fn adaptation_view(&self, out: &ControlOutput, xi: &Vec2) -> ControlOutput {
+        if self.augmented_error {
+            ControlOutput {
+                s: out.s - xi,
+                ..*out
+            }
+        } else {
+            *out
+        }
+    }
+
+    /// The rate of the auxiliary state of the augmented error, `xi' = -K xi + g_hat (u - u_raw)`:
+    /// the part of the sliding variable that the clamping of the output causes. With the
+    /// estimates exact, `s' = -K s - eta tanh(s / epsilon) + g_hat (u - u_raw)` under
+    /// saturation, so `s - xi` is the error the estimates are answerable for (Karason and
+    /// Annaswamy, IEEE TAC 39(11), 1994; Chen, Ge and Ren, Automatica 47(3), 2011). Zero when
+    /// the option is off or the law is SMC.
+    pub fn xi_rate(&self, est: &Estimates, out: &ControlOutput, xi: &Vec2) -> Vec2 {
+        if !self.augmented_error || self.law != Law::Srasmc {
+            return Vec2::zeros();
+        }
+        est.g * (out.u - out.u_raw) - self.gains.k.component_mul(xi)
+    }
+
+    /// `xi` after a step of length `h` with `g_hat`, `u` and `u_raw` held: the linear ODE's
+    /// exact solution, `e^(-K h) xi + (1 - e^(-K h)) K^-1 g_hat (u - u_raw)`.
+    pub fn advance_xi(&self, est: &Estimates, out: &ControlOutput, xi: &Vec2, h: f64) -> Vec2 {
+        if !self.augmented_error || self.law != Law::Srasmc {
+            return *xi;
+        }
+        let forcing = est.g * (out.u - out.u_raw);
+        Vec2::from_fn(|i, _| {
+            let k = self.gains.k[i];
+            let a = (-k * h).exp();
+            a * xi[i] - (a - 1.0) / k * forcing[i]
+        })
+    }
+
+    /// One Co-Simulation step of the adaptation: the estimates (see [`Self::adapt_estimates`])
+    /// on the augmented error at the step's start, and the auxiliary state `xi`.
+    pub fn adapt(
+        &self,
+        est: &mut Estimates,
+        xi: &mut Vec2,
+        out: &ControlOutput,
+        h: f64,
+        det_min: f64,
+    ) -> Adaptation {
+        let next_xi = self.advance_xi(est, out, xi, h);
+        let outcome = self.adapt_estimates(est, &self.adaptation_view(out, xi), h, det_min);
+        if next_xi.iter().all(|v| v.is_finite()) {
+            *xi = next_xi;
+        }
+        outcome
+    }
+
     /// Integrate the adaptation law over a step of length `h` under zero-order hold: with `phi`,
     /// `s` and `u` held, the rates are constant, so one Euler update is the exact integral
     /// (with projection, whose rates depend on the estimates, it is Euler's first-order step).
-    pub fn adapt(
+    pub fn adapt_estimates(
         &self,
         est: &mut Estimates,
         out: &ControlOutput,
@@ -424,12 +489,16 @@ mod tests {
         let before = est;
         let out = ControlOutput {
             u: Vec2::new(1.0, 2.0),
+            u_raw: Vec2::new(1.0, 2.0),
             saturated: false,
             s: Vec2::new(0.1, -0.2),
             e: Vec2::zeros(),
             phi: Vec5::new(1.0, 0.5, 0.0, -0.25, 0.0),
         };
-        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+        assert_eq!(
+            cfg.adapt_estimates(&mut est, &out, 1e-3, 1e-6),
+            Adaptation::Applied
+        );
         // dW[i][j] = 1e3 * phi_i * s_j * h
         assert!((est.w[(0, 0)] - before.w[(0, 0)] - 1e3 * 1.0 * 0.1 * 1e-3).abs() < 1e-15);
         assert!((est.w[(3, 1)] - before.w[(3, 1)] - 1e3 * -0.25 * -0.2 * 1e-3).abs() < 1e-15);
@@ -440,7 +509,7 @@ mod tests {
             g_law: GLaw::Transposed,
             ..cfg
         };
-        cfg2.adapt(&mut est2, &out, 1e-3, 1e-6);
+        cfg2.adapt_estimates(&mut est2, &out, 1e-3, 1e-6);
         assert!((est2.g[(1, 0)] - before.g[(1, 0)] - 2.5 * -0.2 * 1.0 * 1e-3).abs() < 1e-15);
     }
 
@@ -456,13 +525,19 @@ mod tests {
             ..ControlOutput::default()
         };
         assert!(out.s.norm() < cfg.gains.sigma);
-        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::DeadZone);
+        assert_eq!(
+            cfg.adapt_estimates(&mut est, &out, 1e-3, 1e-6),
+            Adaptation::DeadZone
+        );
         assert_eq!(est, before);
         let out = ControlOutput {
             s: Vec2::new(0.02, 0.0),
             ..out
         };
-        assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+        assert_eq!(
+            cfg.adapt_estimates(&mut est, &out, 1e-3, 1e-6),
+            Adaptation::Applied
+        );
         assert_ne!(est, before);
     }
 
@@ -481,7 +556,7 @@ mod tests {
             ..ControlOutput::default()
         };
         assert_eq!(
-            cfg.adapt(&mut est, &out, 1e-3, 1e-6),
+            cfg.adapt_estimates(&mut est, &out, 1e-3, 1e-6),
             Adaptation::FrozenSaturated
         );
     }
@@ -494,6 +569,7 @@ mod tests {
         cfg.projection = Some(p);
         let out = ControlOutput {
             u: Vec2::new(10.0, -8.0),
+            u_raw: Vec2::new(10.0, -8.0),
             saturated: false,
             s: Vec2::new(0.3, -0.2),
             e: Vec2::zeros(),
@@ -503,7 +579,10 @@ mod tests {
         let mut projected_steps = 0;
         for _ in 0..2000 {
             let before = est;
-            assert_eq!(cfg.adapt(&mut est, &out, 1e-3, 1e-6), Adaptation::Applied);
+            assert_eq!(
+                cfg.adapt_estimates(&mut est, &out, 1e-3, 1e-6),
+                Adaptation::Applied
+            );
             let (dw, dg) = adaptation_rates(&cfg.gains, cfg.g_law, &out.phi, &out.s, &out.u);
             let (pw, pg) = p.rates(&cfg.gains, &before, &dw, &dg);
             if (pw - dw).norm() > 0.0 || (pg - dg).norm() > 0.0 {
@@ -522,9 +601,109 @@ mod tests {
         let mut free = est0;
         let paper = ControllerConfig::paper();
         for _ in 0..2000 {
-            paper.adapt(&mut free, &out, 1e-3, 1e-6);
+            paper.adapt_estimates(&mut free, &out, 1e-3, 1e-6);
         }
         assert!((free.w - est0.w).norm() > 10.0);
+    }
+
+    fn saturated_output() -> ControlOutput {
+        ControlOutput {
+            u: Vec2::new(24.0, -24.0),
+            u_raw: Vec2::new(31.0, -40.0),
+            saturated: true,
+            s: Vec2::new(0.4, -0.3),
+            e: Vec2::zeros(),
+            phi: Vec5::new(1.0, 0.5, 0.2, -0.25, 0.1),
+        }
+    }
+
+    #[test]
+    fn the_auxiliary_state_is_the_exact_solution_of_its_ode_under_hold() {
+        let cfg = ControllerConfig {
+            augmented_error: true,
+            ..ControllerConfig::paper()
+        };
+        let est = Estimates::nominal(&cfg.p_nom);
+        let out = saturated_output();
+        let xi0 = Vec2::new(0.05, -0.02);
+        let h = 1e-2;
+        // Classical RK4 on xi' = xi_rate(xi) with everything else held, in fine steps.
+        let mut xi = xi0;
+        let n = 1000;
+        let dt = h / n as f64;
+        for _ in 0..n {
+            let k1 = cfg.xi_rate(&est, &out, &xi);
+            let k2 = cfg.xi_rate(&est, &out, &(xi + k1 * (dt / 2.0)));
+            let k3 = cfg.xi_rate(&est, &out, &(xi + k2 * (dt / 2.0)));
+            let k4 = cfg.xi_rate(&est, &out, &(xi + k3 * dt));
+            xi += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0);
+        }
+        let exact = cfg.advance_xi(&est, &out, &xi0, h);
+        assert!((exact - xi).norm() < 1e-13, "{exact} vs {xi}");
+        // The rate is its definition.
+        let rate = est.g * (out.u - out.u_raw) - cfg.gains.k.component_mul(&xi0);
+        assert_eq!(cfg.xi_rate(&est, &out, &xi0), rate);
+        // Off, or for SMC, xi stays where it is and has no rate.
+        for off in [
+            ControllerConfig::paper(),
+            ControllerConfig {
+                law: Law::Smc,
+                ..cfg
+            },
+        ] {
+            assert_eq!(off.advance_xi(&est, &out, &xi0, h), xi0);
+            assert_eq!(off.xi_rate(&est, &out, &xi0), Vec2::zeros());
+        }
+    }
+
+    #[test]
+    fn the_adaptation_runs_on_the_augmented_error() {
+        let cfg = ControllerConfig {
+            augmented_error: true,
+            ..ControllerConfig::paper()
+        };
+        let out = saturated_output();
+        let xi0 = Vec2::new(0.25, -0.1);
+        let mut est = Estimates::nominal(&cfg.p_nom);
+        let mut xi = xi0;
+        let before = est;
+        assert_eq!(
+            cfg.adapt(&mut est, &mut xi, &out, 1e-3, 1e-6),
+            Adaptation::Applied
+        );
+        // The estimates moved as eq. (11) with s - xi in place of s ...
+        let view = ControlOutput {
+            s: out.s - xi0,
+            ..out
+        };
+        let mut expect = before;
+        cfg.adapt_estimates(&mut expect, &view, 1e-3, 1e-6);
+        assert_eq!(est, expect);
+        let mut paper = before;
+        ControllerConfig::paper().adapt_estimates(&mut paper, &out, 1e-3, 1e-6);
+        assert_ne!(est, paper);
+        // ... and xi took its exact step with the estimates of the step's start.
+        assert_eq!(xi, cfg.advance_xi(&before, &out, &xi0, 1e-3));
+        // An augmented error inside the dead zone stops the adaptation although ||s|| > sigma.
+        let mut xi = out.s - Vec2::new(0.001, 0.0);
+        let mut est = before;
+        assert_eq!(
+            cfg.adapt(&mut est, &mut xi, &out, 1e-3, 1e-6),
+            Adaptation::DeadZone
+        );
+        // Unsaturated, xi = 0 stays exactly 0: the law is the paper's, bit for bit.
+        let free = ControlOutput {
+            u_raw: out.u,
+            saturated: false,
+            ..out
+        };
+        let (mut a, mut b) = (before, before);
+        let mut xi = Vec2::zeros();
+        for _ in 0..100 {
+            cfg.adapt(&mut a, &mut xi, &free, 1e-3, 1e-6);
+            ControllerConfig::paper().adapt(&mut b, &mut Vec2::zeros(), &free, 1e-3, 1e-6);
+        }
+        assert_eq!((a, xi), (b, Vec2::zeros()));
     }
 
     #[test]
@@ -540,7 +719,7 @@ mod tests {
             u: -est.g.column(0).into_owned() / (1e9 * 1e-3) * 1.0,
             ..ControlOutput::default()
         };
-        let r = cfg.adapt(
+        let r = cfg.adapt_estimates(
             &mut est,
             &out,
             1e-3,
@@ -563,7 +742,7 @@ mod tests {
             u: -est.g.column(0).into_owned() * 2.0 / (2.5 * 1e-3),
             ..ControlOutput::default()
         };
-        let r = cfg.adapt(
+        let r = cfg.adapt_estimates(
             &mut est,
             &out,
             1e-3,

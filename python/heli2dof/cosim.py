@@ -26,6 +26,8 @@ MEASURED = ["theta", "psi", "dtheta", "dpsi"]
 SENSORS = [f"{n}_meas" for n in MEASURED]
 CONTROLLER_OUT = ["Vp", "Vy", "s_theta", "s_psi", "e_theta", "e_psi", "theta_d", "psi_d"]
 ESTIMATES = [f"W_hat_{i}_{j}" for j in (1, 2) for i in range(1, 6)] + [f"g_hat_{i}_{j}" for j in (1, 2) for i in (1, 2)]
+# The augmented error's auxiliary state: recorded always, written to a CSV only for runs that use it.
+AUXILIARY = ["xi_theta", "xi_psi"]
 FLAGS = ["adapting", "saturated"]
 PLANT_IN = ["Vp", "Vy", "d_theta", "d_psi"]
 
@@ -76,7 +78,7 @@ def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
         y_vr = plant.vrs(MEASURED + SENSORS)
         u_in_vr = plant.vrs(["Vp", "Vy"])
         c_in_vr = ctrl.vrs(MEASURED)
-        rec_names = CONTROLLER_OUT + ESTIMATES
+        rec_names = CONTROLLER_OUT + ESTIMATES + AUXILIARY
         rec_vr = ctrl.vrs(rec_names)
         flag_vr = ctrl.vrs(FLAGS)
         refused_vr = ctrl.vrs(["refused_updates"])

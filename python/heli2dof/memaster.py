@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .config import RunSpec
-from .cosim import (CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, SENSORS, RunResult, configure_plant,
+from .cosim import (AUXILIARY, CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, SENSORS, RunResult, configure_plant,
                     controller_params, time_grid)
 from .fmu import FmuError, open_instance
 
@@ -165,7 +165,7 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver(), fmi: in
         atol = solver.rtol * loop.nominals()
         events = _event_functions(loop)
 
-        rec_names = CONTROLLER_OUT + ESTIMATES
+        rec_names = CONTROLLER_OUT + ESTIMATES + AUXILIARY
         rec_vr = ctrl.vrs(rec_names)
         flag_vr = ctrl.vrs(FLAGS)
         refused_vr = ctrl.vrs(["refused_updates"])

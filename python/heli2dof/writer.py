@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 from . import claims as claims_mod
 from . import crosscheck, figures, interfaces, report, rig, ssp
-from .cosim import CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, SENSORS, CoSimulation, RunResult
+from .cosim import AUXILIARY, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, SENSORS, CoSimulation, RunResult
 from .metrics import run_metrics, worst
 from .output import Staging, write_csv
 
@@ -20,6 +20,8 @@ def csv_columns(r: RunResult, sensed: bool = False) -> list[str]:
     names = ["time", *MEASURED, *CONTROLLER_OUT[6:], *CONTROLLER_OUT[4:6], *CONTROLLER_OUT[:4], "d_theta", "d_psi", "saturated"]
     if r.spec.law == "srasmc":
         names += [*ESTIMATES, *FLAGS[:1], "refused_updates"]
+        if r.spec.controller.get("augmented_error"):
+            names += AUXILIARY
     if sensed:
         names += SENSORS
     return names

@@ -121,9 +121,12 @@ def test_directional_derivatives_match_central_differences(fmu: Fmu) -> None:
         worst = np.unravel_index(np.argmax(np.abs(exact - fd) / scale), exact.shape)
         assert np.all(np.abs(exact - fd) <= 1e-5 * scale), (
             f"d {unknowns[worst[0]]} / d {knowns[worst[1]]}: exact {exact[worst]}, central difference {fd[worst]}")
-        # Not a trivial Jacobian: every unknown but the built-in reference depends on something here.
+        # Not a trivial Jacobian: every unknown but the built-in reference depends on something here
+        # (the motor lag's and the augmented error's states are 0 with those options off; their
+        # partials are tested where they are on: test_rig_effects.py, test_augmented_error.py).
         for r, name in enumerate(unknowns):
-            assert np.any(exact[r] != 0.0) or name in ("theta_d", "psi_d", "der_Vp_lag", "der_Vy_lag"), name
+            assert np.any(exact[r] != 0.0) or name in ("theta_d", "psi_d", "der_Vp_lag", "der_Vy_lag", "der_xi_theta",
+                                                       "der_xi_psi"), name
         # A seed vector is the matching linear combination of columns.
         uvr = [fmu.vr[u] for u in unknowns]
         kvr = [fmu.vr[k] for k in knowns]

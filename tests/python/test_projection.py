@@ -115,12 +115,12 @@ def test_model_exchange_rates_are_the_operator_on_the_unprojected_rates(fmu_dir:
         x, xp = buf(n)
         on.get_states(xp, n)
         center = x.copy()
-        # The state vector is the estimates, row-major.
+        # The state vector is the estimates, row-major, then the augmented error's xi.
         md = read_model_description(str(fmu_dir / "Heli2DofController.fmu"))
-        assert [d.variable.derivative.name for d in md.derivatives] == W + G
+        assert [d.variable.derivative.name for d in md.derivatives] == W + G + ["xi_theta", "xi_psi"]
         rng = np.random.default_rng(3)
-        wi = np.array([k for k in range(n) if k < 10])
-        gi = np.array([k for k in range(n) if k >= 10])
+        wi = np.arange(10)
+        gi = np.arange(10, 14)
         gamma_w = np.array([GAINS[f"Gamma1_{i}"] for i in range(1, 6) for _ in (1, 2)])
         gamma_g = np.array([GAINS[f"Gamma2_{a}"] for a in (1, 2) for _ in (1, 2)])
         g_radius = frac * sigma_min(center[gi].reshape(2, 2))
@@ -184,7 +184,7 @@ def test_directional_derivatives_with_the_projection_acting_match_central_differ
         assert lib.fmi2NewDiscreteStates(c, C.create_string_buffer(64)) == OK
         assert lib.fmi2EnterContinuousTimeMode(c) == OK
         x0 = np.array(states(i, fmu.n_states))
-        sigma_g = sigma_min(x0[10:].reshape(2, 2))
+        sigma_g = sigma_min(x0[10:14].reshape(2, 2))
         knowns, unknowns = knowns_and_unknowns(fmu)
         rng = np.random.default_rng(11)
         compared = 0
@@ -193,7 +193,7 @@ def test_directional_derivatives_with_the_projection_acting_match_central_differ
             x = x0.copy()
             dw, dg = rng.standard_normal(10), rng.standard_normal(4)
             x[:10] += dw / np.linalg.norm(dw) * 0.3 * 0.8
-            x[10:] += dg / np.linalg.norm(dg) * 0.4 * sigma_g * 0.8
+            x[10:14] += dg / np.linalg.norm(dg) * 0.4 * sigma_g * 0.8
             set_states(i, list(x))
             exact, fd = jacobian_fd(fmu, i, knowns, unknowns)
             scale = 1.0 + np.abs(fd)
