@@ -1,5 +1,6 @@
 """The `heli2dof` command: `heli2dof scenarios ...` (the paper's scenarios, the report),
-`heli2dof study SPEC.toml ...` (robustness studies on Dask) and `heli2dof ssp FILE.ssp ...` (run an
+`heli2dof study SPEC.toml ...` (robustness studies on Dask), `heli2dof tune SPEC.toml ...` (robust
+tuning of the gains on Dask) and `heli2dof ssp FILE.ssp ...` (run an
 SSP with our fixed-step master)."""
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import sys
 COMMANDS = {
     "scenarios": "run the paper's four scenarios through the FMUs and write the report (heli2dof scenarios --help)",
     "study": "a robustness study over the FMUs on Dask: Monte Carlo, maps, Sobol indices (heli2dof study --help)",
+    "tune": "robust tuning of the controller's gains and options over the FMUs (heli2dof tune --help)",
     "ssp": "run an SSP of Co-Simulation FMUs with a fixed-step master (heli2dof ssp --help)",
 }
 
@@ -29,6 +31,10 @@ def main(argv: list[str] | None = None) -> int:
         from .study.cli import main as study
 
         return study(rest, prog="heli2dof study")
+    if cmd == "tune":
+        from .tune.cli import main as tune
+
+        return tune(rest, prog="heli2dof tune")
     if cmd == "ssp":
         from .sspmaster import main as ssp
 

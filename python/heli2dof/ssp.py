@@ -149,12 +149,19 @@ def parameter_set(name: str, mds: dict[str, Any], values: dict[str, Any]) -> str
 PRESETS = ("laboratory_rig",)
 
 
+def is_tuned(variant: str) -> bool:
+    """A variant `heli2dof tune` wrote (tuned.toml): its settings are what users take away."""
+    return variant.endswith("_tuned") or variant in ("tuned", "tuned_gains")
+
+
 def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:
     """One parameter set per paper scenario and law: `S1` (SRASMC), `S1_smc`, ...; the same on
-    the laboratory rig preset, `S1_laboratory_rig`, `S1_laboratory_rig_smc`, ...; with the step
-    and stop time of the scenarios' runs."""
+    the laboratory rig preset, `S1_laboratory_rig`, `S1_laboratory_rig_smc`, ..., and on every
+    tuned variant of the scenario files (`S1_laboratory_rig_tuned`, ...); with the step and stop
+    time of the scenarios' runs."""
     specs = runs(data, None, None, False)
     presets = [p for p in PRESETS if p in data.get("variant", {})]
+    presets += [v for v in data.get("variant", {}) if is_tuned(v) and v not in presets]
     rig = [s for s in runs(data, None, None, True, presets) if s.variant] if presets else []
     name = lambda s: s.scenario + (f"_{s.variant}" if s.variant else "") + ("" if s.law == "srasmc" else "_smc")  # noqa: E731
     return {"specs": {name(s): s for s in specs + rig},

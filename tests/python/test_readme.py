@@ -33,6 +33,7 @@ def test_every_readme_snippet_runs_as_printed(fmu_dir: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
     shutil.rmtree(ROOT / "target" / "demo-study", ignore_errors=True)
     shutil.rmtree(ROOT / "target" / "demo-cluster", ignore_errors=True)
+    shutil.rmtree(ROOT / "target" / "demo-tune", ignore_errors=True)
     # Commands ending in `&` (a scheduler, workers) run in the background, each in its own
     # session, and are stopped at the end by their process group.
     background: list[subprocess.Popen[bytes]] = []
@@ -62,6 +63,10 @@ def test_every_readme_snippet_runs_as_printed(fmu_dir: Path) -> None:
 
     a, b = (pq.read_table(ROOT / "target" / d / "runs").sort_by("run").to_pylist() for d in ("demo-study", "demo-cluster"))
     assert len(a) == len(b) == 3362
+    # The shipped tuning: its trials, its chosen design and its verification.
+    tune = ROOT / "target" / "demo-tune"
+    assert len(pq.read_table(tune / "trials.parquet")) == 960
+    assert "## Verification" in (tune / "tune.md").read_text() and (tune / "tuned.toml").is_file()
     assert all(x == y or (x != x and y != y) for ra, rb in zip(a, b) for x, y in zip(ra.values(), rb.values()))
 
 

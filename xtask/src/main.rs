@@ -20,7 +20,7 @@ const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
 #[command(
     name = "cargo xtask",
     bin_name = "cargo xtask",
-    about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `study`, `cosim`, `test`, \
+    about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `study`, `tune`, `cosim`, `test`, \
              `bench` and `setup` first install what they need (idempotently): a Python virtual \
              environment .venv with the pinned python/requirements.txt, the heli2dof package and the \
              heli2dof_native extension (built from native-py/ with maturin), and the Debian \
@@ -76,6 +76,18 @@ enum Cmd {
     /// `cargo xtask study --help` lists them)
     #[command(disable_help_flag = true)]
     Study {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
+    /// Build the FMUs and tune the controller's gains and options on Dask (the arguments are
+    /// those of `heli2dof tune`: SPEC.toml or a shipped tuning, --out DIR, --scheduler, --resume;
+    /// `cargo xtask tune --help` lists them)
+    #[command(disable_help_flag = true)]
+    Tune {
         #[arg(
             trailing_var_arg = true,
             allow_hyphen_values = true,
@@ -800,7 +812,9 @@ fn scenarios(args: &[String]) -> Res {
     Ok(())
 }
 
-fn study(args: &[String]) -> Res {
+/// `heli2dof study` or `heli2dof tune` (`command`) after the set-up and the FMUs: both run the
+/// native engine on Dask.
+fn dask_job(command: &str, args: &[String]) -> Res {
     if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
         // Help (and the missing-spec error) need neither the build nor Dask.
         let py = if venv_python().exists() {
@@ -810,15 +824,15 @@ fn study(args: &[String]) -> Res {
         };
         let mut c = Command::new(py);
         c.env("PYTHONPATH", root().join("python"))
-            .args(["-m", "heli2dof", "study"])
+            .args(["-m", "heli2dof", command])
             .args(args);
         return child_exit(&mut c);
     }
     let mut st = Stages::new();
     st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
     st.run("build and package the FMUs", fmus)?;
-    st.run("study", || {
-        let mut c = python(&["-m", "heli2dof", "study"]);
+    st.run(command, || {
+        let mut c = python(&["-m", "heli2dof", command]);
         c.args(args);
         child_exit(&mut c)
     })?;
@@ -1094,7 +1108,7 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             let commands = if e.kind() == clap::error::ErrorKind::InvalidSubcommand {
-                "; commands: setup, fmus, test, scenarios, study, cosim, bench (cargo xtask --help)"
+                "; commands: setup, fmus, test, scenarios, study, tune, cosim, bench (cargo xtask --help)"
             } else {
                 ""
             };
@@ -1109,7 +1123,8 @@ fn main() -> ExitCode {
         }
         Cmd::Test { pytest } => test(&pytest),
         Cmd::Scenarios { args } => scenarios(&args),
-        Cmd::Study { args } => study(&args),
+        Cmd::Study { args } => dask_job("study", &args),
+        Cmd::Tune { args } => dask_job("tune", &args),
         Cmd::Cosim { args } => cosim(&args),
         Cmd::Bench { reps } => bench(reps),
     };

@@ -1,0 +1,213 @@
+"""`heli2dof tune SPEC.toml --out DIR` (also `cargo xtask tune`): robust tuning of the
+controller's gains and options over the FMUs, on Dask.
+
+SPEC is a path, or the name of a shipped tuning (laboratory_rig). Optuna's NSGA-II (or TPE)
+proposes candidates in batches; each candidate's closed-loop runs (every base scenario on the
+nominal plant and on the spec's uncertainty samples) run through the FMUs in the native engine,
+one task per candidate, on a local Dask cluster (or --scheduler's). Every trial is in
+DIR/optuna.log as soon as it is told, so an interrupted tuning continues with --resume. At the
+end: DIR/trials.parquet, the Pareto front (pareto.png), the chosen design as a scenario variant
+(tuned.toml) and a study fragment, its verification (DIR/verify/: the scenarios with the tuned
+settings, and the spec's studies) and DIR/tune.md. A bad spec or argument is one line on stderr
+and exit status 2, before any work starts."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+SHIPPED = Path(__file__).resolve().parent.parent / "tunings"
+MANIFEST = "tune.json"
+FORMAT = 1
+
+
+def parser(prog: str) -> argparse.ArgumentParser:
+    from ..scenarios import OneLineParser
+
+    p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("spec", help="tuning spec (TOML), or a shipped tuning: " + ", ".join(sorted(x.stem for x in SHIPPED.glob("*.toml"))))
+    p.add_argument("--out", type=Path, help="output folder, new or empty (default: results/tune-SPECNAME)")
+    p.add_argument("--scheduler", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
+                   help="address of a running dask.distributed scheduler (default: $DASK_SCHEDULER_ADDRESS, else a local cluster)")
+    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--resume", action="store_true", help="continue the tuning in --out from its journal")
+    p.add_argument("--no-verify", action="store_true", help="skip the verification runs and studies of the chosen design")
+    p.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("HELI2DOF_FMU_DIR", "target/fmu")),
+                   help="folder with Heli2DofPlant.fmu and Heli2DofController.fmu (default: target/fmu)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (the stage lines remain)")
+    return p
+
+
+def resolve_spec(text: str) -> Path:
+    p = Path(text)
+    if p.is_file() or p.suffix == ".toml" or os.sep in text:
+        return p
+    shipped = SHIPPED / f"{text}.toml"
+    if shipped.is_file():
+        return shipped
+    from ..validate import UsageError, nearest
+
+    names = sorted(x.stem for x in SHIPPED.glob("*.toml"))
+    raise UsageError(f"spec {text!r}: no such file, and not a shipped tuning{nearest(text, names)}; shipped: {', '.join(names)}")
+
+
+def stage(t0: float, text: str) -> None:
+    print(f"tune: {text} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
+
+
+def _interrupt(_sig: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def manifest(spec: Any, fmu_sha: str) -> dict[str, Any]:
+    return {"format": FORMAT, "spec_sha256": spec.sha256, "fmu_sha256": fmu_sha, "spec": spec.raw}
+
+
+def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
+    """Check --out against --resume before any work, writing nothing."""
+    from ..validate import UsageError
+    from .optimize import JOURNAL
+
+    path = out / MANIFEST
+    if resume:
+        if not path.exists() or not (out / JOURNAL).exists():
+            raise UsageError(f"--resume: {out} holds no tuning ({MANIFEST} or {JOURNAL} missing); run without --resume to start one")
+        try:
+            old = json.loads(path.read_text())
+        except ValueError:
+            raise UsageError(f"--resume: {path} is damaged; start the tuning again in a new --out") from None
+        for key, what in (("format", "the results' layout"), ("spec_sha256", "the spec"), ("fmu_sha256", "the FMUs")):
+            if old.get(key) != man[key]:
+                raise UsageError(f"--resume: {what} differ from the tuning in {out} ({key} {old.get(key)!r} there, "
+                                 f"{man[key]!r} now); resume with the same, or start a new --out")
+        return
+    if path.exists():
+        raise UsageError(f"--out {out}: holds a tuning already; continue it with --resume, or choose another --out")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise UsageError(f"--out {out}: exists and is not an empty folder; choose a new or empty folder")
+
+
+def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
+    args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
+    from ..scenarios import DEFAULT_SCENARIOS
+    from ..validate import Catalogue, UsageError
+
+    t0 = time.perf_counter()
+    cluster = None
+    try:
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f"--workers {args.workers}: must be >= 1")
+        if args.scheduler and args.workers is not None:
+            raise UsageError("--workers with --scheduler: the cluster's own workers run the tuning; give one of them")
+        if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
+            raise UsageError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:PORT")
+        spec_path = resolve_spec(args.spec)
+        from ..study.execute import fmu_hash, read_fmus
+        from .spec import load_spec
+
+        fmus = read_fmus(args.fmu_dir)
+        cat = Catalogue.load(args.fmu_dir / "Heli2DofPlant.fmu", args.fmu_dir / "Heli2DofController.fmu")
+        spec = load_spec(spec_path, cat, DEFAULT_SCENARIOS)
+        import importlib.util
+
+        if importlib.util.find_spec("heli2dof_native") is None:
+            raise UsageError("the heli2dof_native extension is not installed in this Python (`cargo xtask setup` builds it)")
+        if importlib.util.find_spec("optuna") is None:
+            raise UsageError("optuna is not installed in this Python (`cargo xtask setup` installs the pinned requirements)")
+        out = args.out or Path("results") / f"tune-{spec_path.stem}"
+        man = manifest(spec, fmu_hash(fmus))
+        prepare_out(out, man, args.resume)
+        from ..study.execute import connect
+
+        cluster = connect(args.scheduler, args.workers)
+    except UsageError as e:
+        if cluster is not None:
+            cluster.close()
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+
+    from .optimize import evaluate, open_study, optimize
+    from .report import write_report
+    from .results import choose, pareto_figure, rows, write_design, write_trials
+    from .trials import plant_samples
+
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    key = man["spec_sha256"][:16]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not (out / MANIFEST).exists():
+            tmp = out / f".{MANIFEST}.tmp"
+            tmp.write_text(json.dumps(man, indent=1, sort_keys=True))
+            os.replace(tmp, out / MANIFEST)
+        study = open_study(spec, out, create=not args.resume)
+        n_runs = len(spec.base) * len(plant_samples(spec))
+        stage(t0, f"{spec.title}: {spec.law.upper()}, {len(spec.params)} parameters, {spec.trials} trials in batches of "
+              f"{spec.batch} ({spec.sampler}, seed {spec.seed}), {n_runs} runs per trial ({len(spec.base)} scenarios x "
+              f"{len(plant_samples(spec))} plants), on a {cluster.describe}")
+        from ..study.execute import FmuShipment
+
+        ship = FmuShipment(fmus)
+        cluster.client.register_plugin(ship, name=ship.name)
+        reference = evaluate(cluster, ship, spec, key, [(-1, {p.name: p.paper for p in spec.params})], plant_samples(spec))[0]
+        stage(t0, f"the base runs' own settings: worst error {reference.worst_error:.4g} %, worst "
+              f"{spec.smoothness.replace('_', ' ')} {reference.worst_smoothness:.4g}"
+              + (f", {reference.diverged} runs diverged" if reference.diverged else ""))
+        last = [time.perf_counter()]
+
+        def report(done: int) -> None:
+            # Without the bar, a line every 15 s, so that a long tuning is never silent.
+            if args.no_progress and (time.perf_counter() - last[0] >= 15.0 or done >= spec.trials):
+                last[0] = time.perf_counter()
+                from .optimize import best_tracking
+
+                best = best_tracking(study)
+                stage(t0, f"{done} of {spec.trials} trials told, best feasible worst error "
+                          + (f"{best:.4g} %" if best < float("inf") else "none yet"))
+
+        ran, seconds = optimize(spec, study, cluster, fmus, key, not args.no_progress, report)
+        rs = rows(study)
+        stage(t0, f"{ran} trials run ({seconds:.1f} s, {seconds / max(ran, 1) * 1e3:.0f} ms per trial on "
+              f"{cluster.workers} workers); {len(rs)} told in all")
+        write_trials(spec, study, out)
+        chosen, why = choose(spec, rs)
+        if chosen is not None:
+            write_design(spec, out, chosen, why)
+        pareto_figure(spec, rs, reference, chosen, out / "pareto.png")
+        verify: dict[str, Any] = {}
+        if chosen is not None and spec.verify_scenarios and not args.no_verify:
+            cluster.close()
+            cluster = None
+            from .verify import run_verification
+
+            verify = run_verification(spec, out, args.fmu_dir, lambda text: stage(t0, text), not args.no_progress)
+        info = {"ran": ran, "seconds": seconds, "told": len(rs), "workers": 0, "elapsed": time.perf_counter() - t0}
+        write_report(spec, out, rs, reference, chosen, why, verify, info)
+    except KeyboardInterrupt:
+        from .optimize import counts
+
+        try:
+            done, _ = counts(open_study(spec, out, create=False))
+        except Exception:  # the journal is written by trial; if it cannot be read, say so plainly
+            done = -1
+        have = f"{done} of {spec.trials} trials are" if done >= 0 else "the trials told so far are"
+        print(f"\n{prog}: interrupted; {have} in {out}/optuna.log. Continue with: {prog} {args.spec} --out {out} --resume",
+              file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        if cluster is not None:
+            cluster.close()
+    print(f"wrote {out}/tune.md, pareto.png, {len(rs)} trials in {out}/trials.parquet"
+          + (f" and the chosen design in {out}/tuned.toml" if chosen is not None else "")
+          + f" ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

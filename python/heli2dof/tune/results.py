@@ -1,0 +1,218 @@
+"""From the told trials to what users take away: every trial as a Parquet row, the Pareto front
+of tracking against smoothness, the chosen design, and the design written as a scenario variant
+(a scenario file for `heli2dof scenarios --scenario-file`, which also puts it in the SSP) and as a
+study fragment."""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import load
+from .spec import TuneSpec
+from .optimize import score_of
+from .trials import Score, controller_values
+
+TRIALS = "trials.parquet"
+TUNED = "tuned.toml"
+FRAGMENT = "study_fragment.toml"
+
+
+@dataclass(frozen=True)
+class Row:
+    number: int
+    values: dict[str, Any]
+    tracking: float
+    smoothness: float
+    feasible: bool
+    diverged: int
+    worst_saturated: float
+    worst_peak: float
+
+
+def rows(study: Any) -> list[Row]:
+    from optuna.trial import TrialState
+
+    out = []
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        a = score_of(t)
+        out.append(Row(t.number, dict(t.params), float(t.values[0]), float(t.values[1]),
+                       all(c <= 0 for c in a.get("constraints", [1.0])), int(a.get("diverged", 0)),
+                       float(a.get("worst_saturated", math.nan)), float(a.get("worst_peak_V", math.nan))))
+    return sorted(out, key=lambda r: r.number)
+
+
+def write_trials(spec: TuneSpec, study: Any, out: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from optuna.trial import TrialState
+
+    ts = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
+    data: dict[str, Any] = {"trial": [t.number for t in ts], "state": [t.state.name for t in ts]}
+    for p in spec.params:
+        vals = [t.params.get(p.name) for t in ts]
+        data[p.name] = pa.array([None if v is None else bool(v) for v in vals], pa.bool_()) if p.kind == "bool" else \
+            pa.array([None if v is None else float(v) for v in vals], pa.float64())
+    done = [t.state == TrialState.COMPLETE for t in ts]
+    data[f"tracking_{spec.tracking_column}"] = [t.values[0] if d else None for t, d in zip(ts, done)]
+    data[f"smoothness_{spec.smoothness_column}"] = [t.values[1] if d else None for t, d in zip(ts, done)]
+    data["feasible"] = [all(c <= 0 for c in score_of(t).get("constraints", [1.0])) if d else None for t, d in zip(ts, done)]
+    for k, typ in (("diverged", pa.int64()), ("worst_saturated", pa.float64()), ("worst_peak_V", pa.float64()),
+                   ("message", pa.string())):
+        data[k] = pa.array([score_of(t).get(k) for t in ts], typ)
+    tmp = out / f".{TRIALS}.tmp"
+    pq.write_table(pa.table(data), tmp)
+    os.replace(tmp, out / TRIALS)
+
+
+def pareto(rs: list[Row]) -> list[Row]:
+    """The feasible trials no other feasible trial beats in both objectives, by tracking."""
+    feas = sorted((r for r in rs if r.feasible), key=lambda r: (r.tracking, r.smoothness, r.number))
+    front: list[Row] = []
+    best_smooth = math.inf
+    for r in feas:
+        if r.smoothness < best_smooth:
+            front.append(r)
+            best_smooth = r.smoothness
+    return front
+
+
+def choose(spec: TuneSpec, rs: list[Row]) -> tuple[Row | None, str]:
+    """The smoothest feasible design that meets the bound; if none does, the front's knee (the
+    point farthest below the line between its ends, in log-log), and why."""
+    front = pareto(rs)
+    if not front:
+        return None, "no feasible trial"
+    meeting = [r for r in front if r.tracking <= spec.bound]
+    if meeting:
+        r = min(meeting, key=lambda r: (r.smoothness, r.number))
+        return r, f"the smoothest design that meets the {spec.bound:g} % bound"
+    if len(front) <= 2:
+        return front[0], f"no design meets the {spec.bound:g} % bound; the most accurate one"
+    x = np.log10([r.tracking for r in front])
+    y = np.log10([max(r.smoothness, 1e-12) for r in front])
+    xn = (x - x.min()) / max(np.ptp(x), 1e-12)
+    yn = (y - y.min()) / max(np.ptp(y), 1e-12)
+    # The ends are (0, 1) and (1, 0); below the line x + y = 1 by (1 - x - y) / sqrt 2.
+    k = int(np.argmax(1.0 - xn - yn))
+    return front[k], f"no design meets the {spec.bound:g} % bound; the knee of the Pareto front"
+
+
+def scenario_data(spec: TuneSpec) -> dict[str, Any]:
+    return load(list(spec.scenario_files))
+
+
+def tuned_variants(spec: TuneSpec, values: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The chosen design as scenario variants: on the base variant (`<variant>_tuned`) and, for a
+    rig preset, the same controller on the paper's plant (`tuned_gains`)."""
+    ctrl = controller_values(spec, values)
+    data = scenario_data(spec)
+    out: dict[str, dict[str, Any]] = {}
+    if spec.variant:
+        base = copy.deepcopy(data["variant"][spec.variant])
+        base["title"] = f"{base.get('title', spec.variant)}, with the tuned {spec.law.upper()} settings"
+        base["laws"] = [spec.law]
+        base.setdefault("controller", {}).update(ctrl)
+        base.pop("group", None)
+        out[spec.tuned_variant] = base
+        out["tuned_gains"] = {"title": f"The {spec.variant} tuning's {spec.law.upper()} settings on the paper's plant",
+                              "laws": [spec.law], "controller": dict(ctrl)}
+    else:
+        out[spec.tuned_variant] = {"title": f"The tuned {spec.law.upper()} settings", "laws": [spec.law],
+                                   "controller": dict(ctrl)}
+    return out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))
+
+
+def toml_text(variants: dict[str, dict[str, Any]], header: str) -> str:
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()] + [""]
+    for name, var in variants.items():
+        lines.append(f"[variant.{name}]")
+        for k, v in var.items():
+            if not isinstance(v, dict):
+                lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in var.items():
+            if isinstance(v, dict):
+                lines.append(f"{k} = {{ " + ", ".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()) + " }")
+        lines.append("")
+    text = "\n".join(lines)
+    tomllib.loads(text)  # what we write must read back
+    return text
+
+
+def write_design(spec: TuneSpec, out: Path, chosen: Row, why: str) -> dict[str, dict[str, Any]]:
+    variants = tuned_variants(spec, chosen.values)
+    header = (f"The design chosen by `heli2dof tune {spec.path.name}` (trial {chosen.number}: {why}).\n"
+              f"Use it with: heli2dof scenarios --scenario-file {out / TUNED} --variants {','.join(variants)}")
+    _write(out / TUNED, toml_text(variants, header))
+    frag = (f"# Paste into a study spec to study the tuned design (heli2dof study SPEC.toml).\n"
+            f"scenario_file = {_toml_value(str((out / TUNED).resolve()))}\n"
+            f"variant = {_toml_value(spec.tuned_variant)}\n")
+    tomllib.loads(frag)
+    _write(out / FRAGMENT, frag)
+    return variants
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def pareto_figure(spec: TuneSpec, rs: list[Row], reference: Score, chosen: Row | None, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..figures import write_png
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    feas = [r for r in rs if r.feasible]
+    bad = [r for r in rs if not r.feasible and r.diverged == 0]
+    if bad:
+        ax.scatter([r.tracking for r in bad], [r.smoothness for r in bad], s=8, c="0.8",
+                   label=f"infeasible ({len(bad)}: saturation or peak limit)")
+    if feas:
+        ax.scatter([r.tracking for r in feas], [r.smoothness for r in feas], s=10, c="tab:blue", alpha=0.5,
+                   label=f"feasible trials ({len(feas)})")
+    front = pareto(rs)
+    if front:
+        ax.plot([r.tracking for r in front], [r.smoothness for r in front], "-o", c="tab:orange", ms=4,
+                label=f"Pareto front ({len(front)})")
+    if reference.diverged == 0:
+        ax.scatter([reference.tracking], [reference.smoothness], marker="s", s=70, c="k", zorder=5,
+                   label="the base runs' own settings (paper's gains)")
+    if chosen is not None:
+        ax.scatter([chosen.tracking], [chosen.smoothness], marker="*", s=220, c="tab:red", zorder=6,
+                   label=f"chosen (trial {chosen.number})")
+    ax.axvline(spec.bound, ls="--", c="tab:green", label=f"{spec.bound:g} % bound")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(f"worst {spec.tracking.replace('_', ' ')} after the move over the base runs [%]")
+    ax.set_ylabel(f"worst {spec.smoothness.replace('_', ' ')} over the base runs [V]")
+    ax.set_title(f"{spec.title}: {spec.law.upper()}, {len(rs)} trials", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    write_png(fig, path)
+    plt.close(fig)

@@ -1,0 +1,300 @@
+"""A tuning as data: the TOML spec, read and checked against the FMUs before any work starts.
+
+Every mistake (an unknown key, scenario, variant, parameter, metric or sampler; an empty or
+inverted range; a range outside what the FMU declares; a non-positive budget) is one
+`UsageError` line naming the key, the value and what is allowed."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..config import LAWS, RunSpec, load, runs
+from ..validate import Catalogue, UsageError, check_data, check_run, check_value, nearest
+
+TOP_KEYS = ("title", "law", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
+            "objectives", "constraints", "optimizer", "verify")
+UNCERTAINTY_KEYS = ("n", "radius", "parameters")
+PARAMETER_KEYS = ("name", "parameter", "parameters", "range", "scale", "choices")
+OBJECTIVE_KEYS = ("tracking", "smoothness", "bound")
+CONSTRAINT_KEYS = ("bounded", "max_time_saturated", "max_peak_voltage")
+OPTIMIZER_KEYS = ("sampler", "trials", "batch", "population")
+VERIFY_KEYS = ("scenarios", "studies", "monte_carlo_samples")
+TRACKING = {"max_error": "max_error_pct", "rms_error": "rms_error_pct"}
+SMOOTHNESS = {"total_variation": "total_variation_V", "peak_voltage": "peak_voltage_V"}
+SAMPLERS = ("nsga2", "tpe")
+SCALES = ("linear", "log")
+STUDIES = ("robustness_map", "monte_carlo")
+MAX_TRIALS = 100_000
+
+
+@dataclass(frozen=True)
+class Param:
+    """One tuned dimension: a Real range (linear or log) or a Boolean choice, applied to one or
+    more controller parameters at once (K_theta and K_psi together, for example)."""
+
+    name: str
+    parameters: tuple[str, ...]
+    kind: str  # "float" or "bool"
+    low: float
+    high: float
+    log: bool
+    paper: Any  # the value the base runs use (the paper's gain, or the variant's setting)
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    path: Path
+    title: str
+    law: str
+    scenarios: tuple[str, ...]
+    variant: str
+    scenario_files: tuple[Path, ...]  # ours, then the spec's scenario_file
+    base: tuple[RunSpec, ...]  # one per scenario, with the variant applied
+    seed: int
+    uncertainty_n: int
+    uncertainty_radius: float
+    uncertainty_parameters: tuple[str, ...]
+    params: tuple[Param, ...]
+    tracking: str
+    smoothness: str
+    bound: float
+    bounded: bool
+    max_time_saturated: float
+    max_peak_voltage: float
+    sampler: str
+    trials: int
+    batch: int
+    population: int
+    verify_scenarios: bool
+    verify_studies: tuple[str, ...]
+    monte_carlo_samples: int  # 0: the shipped study's
+    raw: dict[str, Any]
+
+    @property
+    def sha256(self) -> str:
+        """What the trials depend on: the spec's content and the base runs it resolved to."""
+        text = json.dumps({"spec": self.raw, "base": [repr(b) for b in self.base]}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @property
+    def tracking_column(self) -> str:
+        return TRACKING[self.tracking]
+
+    @property
+    def smoothness_column(self) -> str:
+        return SMOOTHNESS[self.smoothness]
+
+    @property
+    def tuned_variant(self) -> str:
+        return f"{self.variant}_tuned" if self.variant else "tuned"
+
+
+def _num(where: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise UsageError(f"{where} = {v!r}: expected a finite number")
+    return float(v)
+
+
+def _count(where: str, v: Any, least: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < least:
+        raise UsageError(f"{where} = {v!r}: expected an integer >= {least}")
+    return v
+
+
+def _keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise UsageError(f"{where}: expected a table, got {table!r}")
+    for k in table:
+        if k not in allowed:
+            raise UsageError(f"{where}.{k}: unknown key{nearest(k, allowed)}; allowed: {', '.join(allowed)}")
+    return table
+
+
+def _choice(where: str, v: Any, allowed: tuple[str, ...] | dict[str, str]) -> str:
+    if not isinstance(v, str) or v not in allowed:
+        raise UsageError(f"{where} = {v!r}: unknown{nearest(str(v), allowed)}; allowed: {', '.join(allowed)}")
+    return v
+
+
+def _param(where: str, p: Any, base: RunSpec, cat: Catalogue) -> Param:
+    p = _keys(where, p, PARAMETER_KEYS)
+    if ("parameter" in p) == ("parameters" in p):
+        raise UsageError(f"{where}: give exactly one of parameter = \"NAME\" or parameters = [\"NAME\", ...]")
+    names = [p["parameter"]] if "parameter" in p else p["parameters"]
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise UsageError(f"{where}.parameters = {names!r}: expected a non-empty list of controller parameter names")
+    variables = [cat.variable(f"{where}.parameters: {n!r}", "controller", n) for n in names]
+    types = {v.type for v in variables}
+    if len(types) != 1:
+        raise UsageError(f"{where}: {', '.join(names)} are of different types ({', '.join(sorted(types))}); tune them apart")
+    typ = types.pop()
+    name = p.get("name", names[0])
+    if not isinstance(name, str) or not name.isidentifier():
+        raise UsageError(f"{where}.name = {name!r}: expected a name made of letters, digits and _")
+    paper = base.controller.get(names[0], variables[0].start)
+    if typ == "Boolean":
+        for k in ("range", "scale"):
+            if k in p:
+                raise UsageError(f"{where}.{k}: {names[0]} is Boolean; give choices = [false, true]")
+        ch = p.get("choices", [False, True])
+        if ch != [False, True] and ch != [True, False]:
+            raise UsageError(f"{where}.choices = {ch!r}: a Boolean is tuned over [false, true]")
+        if isinstance(paper, str):
+            paper = paper.lower() == "true"
+        return Param(name, tuple(names), "bool", 0.0, 1.0, False, bool(paper))
+    if typ != "Real":
+        raise UsageError(f"{where}: {names[0]} is {typ}; only Real and Boolean parameters can be tuned")
+    if "choices" in p:
+        raise UsageError(f"{where}.choices: {names[0]} is Real; give range = [LOW, HIGH]")
+    r = p.get("range")
+    if not isinstance(r, list) or len(r) != 2:
+        raise UsageError(f"{where}.range = {r!r}: expected [LOW, HIGH]")
+    low, high = _num(f"{where}.range[0]", r[0]), _num(f"{where}.range[1]", r[1])
+    if not low < high:
+        raise UsageError(f"{where}.range = {r!r}: empty; LOW must be < HIGH")
+    scale = _choice(f"{where}.scale", p.get("scale", "linear"), SCALES)
+    if scale == "log" and low <= 0:
+        raise UsageError(f"{where}.range = {r!r}: a log scale needs LOW > 0")
+    for v in variables:
+        for end in (low, high):
+            check_value(f"{where}: {v.name} at {end:g}", v, end)
+    return Param(name, tuple(names), "float", low, high, scale == "log", float(paper))
+
+
+def _base_runs(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue, law: str
+               ) -> tuple[tuple[RunSpec, ...], tuple[str, ...], str, tuple[Path, ...]]:
+    files = [builtin]
+    if "scenario_file" in d:
+        f = d["scenario_file"]
+        if not isinstance(f, str):
+            raise UsageError(f"scenario_file = {f!r}: expected a path")
+        p = (spec_path.parent / f).resolve()
+        if not p.is_file():
+            raise UsageError(f"scenario_file = {f!r}: no such file ({p})")
+        files.append(p)
+    try:
+        data = load(files)
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"scenario_file: {e}") from None
+    check_data(data, cat)
+    names = list(data.get("scenario", {}))
+    scen = d.get("scenarios", ["S1", "S2", "S3", "S4"])
+    if not isinstance(scen, list) or not scen or len(set(map(str, scen))) != len(scen):
+        raise UsageError(f"scenarios = {scen!r}: expected a non-empty list of distinct scenarios from {', '.join(names)}")
+    for s in scen:
+        if s not in names:
+            raise UsageError(f"scenarios: unknown scenario {s!r}{nearest(str(s), names)}; allowed: {', '.join(names)}")
+    variant = d.get("variant", "")
+    vnames = list(data.get("variant", {}))
+    if not isinstance(variant, str) or (variant and variant not in vnames):
+        raise UsageError(f"variant = {variant!r}: unknown{nearest(str(variant), vnames)}; allowed: {', '.join(vnames)}")
+    found = [r for r in runs(data, list(scen), [law], bool(variant), [variant] if variant else None)
+             if r.variant == variant]
+    got = [r.scenario for r in found]
+    missing = [s for s in scen if s not in got]
+    if missing:
+        raise UsageError(f"scenarios: {', '.join(missing)} has no {law} run{' in variant ' + variant if variant else ''}")
+    if "stop_time" in d:
+        st = _num("stop_time", d["stop_time"])
+        found = [RunSpec(**{**r.__dict__, "stop_time": st}) for r in found]
+    for r in found:
+        check_run(f"scenario {r.scenario}: ", r.step, r.stop_time)
+    return tuple(found), tuple(scen), variant, tuple(files)
+
+
+def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
+    """Read and check a tuning spec; `builtin` is our scenarios.toml, layered under `scenario_file`."""
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except FileNotFoundError:
+        raise UsageError(f"tuning spec {str(path)!r}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"tuning spec {path}: not valid TOML: {e}") from None
+    _keys("spec", d, TOP_KEYS)
+    law = _choice("law", d.get("law", "srasmc"), LAWS)
+    base, scen, variant, files = _base_runs(path, d, builtin, cat, law)
+    seed = _count("seed", d.get("seed", 0), 0)
+
+    unc = _keys("uncertainty", d.get("uncertainty", {}), UNCERTAINTY_KEYS)
+    n_unc = _count("uncertainty.n", unc.get("n", 0), 0)
+    radius = _num("uncertainty.radius", unc.get("radius", 0.2))
+    if not 0 < radius < 1:
+        raise UsageError(f"uncertainty.radius = {radius!r}: a scale factor's radius must be in (0, 1)")
+    up = unc.get("parameters", ["m", "Jp", "Jy", "Kpp", "Kpy", "Kyp", "Kyy"])
+    if not isinstance(up, list) or not up or not all(isinstance(x, str) for x in up):
+        raise UsageError(f"uncertainty.parameters = {up!r}: expected a non-empty list of plant parameter names")
+    for name in up:
+        var = cat.variable(f"uncertainty.parameters: {name!r}", "plant", name)
+        if var.type != "Real":
+            raise UsageError(f"uncertainty.parameters: {name} is {var.type}; only Real parameters can be scaled")
+
+    ps_raw = d.get("parameter", [])
+    if not isinstance(ps_raw, list) or not ps_raw:
+        raise UsageError("parameter: a tuning needs at least one [[parameter]]")
+    params = tuple(_param(f"parameter[{i}]", p, base[0], cat) for i, p in enumerate(ps_raw))
+    pnames = [p.name for p in params]
+    dup = {n for n in pnames if pnames.count(n) > 1}
+    if dup:
+        raise UsageError(f"parameter: the name {sorted(dup)[0]!r} is used twice; give each its own name")
+    every = [x for p in params for x in p.parameters]
+    dup_p = {x for x in every if every.count(x) > 1}
+    if dup_p:
+        raise UsageError(f"parameter: {sorted(dup_p)[0]} is in two [[parameter]] entries; a parameter is tuned in one only")
+
+    obj = _keys("objectives", d.get("objectives", {}), OBJECTIVE_KEYS)
+    tracking = _choice("objectives.tracking", obj.get("tracking", "max_error"), TRACKING)
+    smooth = _choice("objectives.smoothness", obj.get("smoothness", "total_variation"), SMOOTHNESS)
+    bound = _num("objectives.bound", obj.get("bound", 0.4))
+    if bound <= 0:
+        raise UsageError(f"objectives.bound = {bound!r}: must be > 0 (percent of the move)")
+
+    con = _keys("constraints", d.get("constraints", {}), CONSTRAINT_KEYS)
+    bounded = con.get("bounded", True)
+    if not isinstance(bounded, bool):
+        raise UsageError(f"constraints.bounded = {bounded!r}: expected true or false")
+    max_sat = _num("constraints.max_time_saturated", con.get("max_time_saturated", 1.0))
+    if not 0 <= max_sat <= 1:
+        raise UsageError(f"constraints.max_time_saturated = {max_sat!r}: a fraction of the run, in [0, 1]")
+    max_peak = _num("constraints.max_peak_voltage", con.get("max_peak_voltage", math.inf)) \
+        if "max_peak_voltage" in con else math.inf
+    if max_peak <= 0:
+        raise UsageError(f"constraints.max_peak_voltage = {max_peak!r}: must be > 0 V")
+
+    opt = _keys("optimizer", d.get("optimizer", {}), OPTIMIZER_KEYS)
+    sampler = _choice("optimizer.sampler", opt.get("sampler", "nsga2"), SAMPLERS)
+    trials = _count("optimizer.trials", opt.get("trials", 200), 1)
+    if trials > MAX_TRIALS:
+        raise UsageError(f"optimizer.trials = {trials}: allowed: at most {MAX_TRIALS}")
+    batch = _count("optimizer.batch", opt.get("batch", 16), 1)
+    population = _count("optimizer.population", opt.get("population", batch), 2)
+    if sampler == "tpe" and "population" in opt:
+        raise UsageError("optimizer.population: a TPE sampler has no population (NSGA-II's); remove it or use nsga2")
+
+    ver = _keys("verify", d.get("verify", {}), VERIFY_KEYS)
+    vs = ver.get("scenarios", True)
+    if not isinstance(vs, bool):
+        raise UsageError(f"verify.scenarios = {vs!r}: expected true or false")
+    studies = ver.get("studies", [])
+    if not isinstance(studies, list) or len(set(map(str, studies))) != len(studies):
+        raise UsageError(f"verify.studies = {studies!r}: expected a list of distinct studies from {', '.join(STUDIES)}")
+    for s in studies:
+        _choice("verify.studies", s, STUDIES)
+    mc_n = _count("verify.monte_carlo_samples", ver.get("monte_carlo_samples", 0), 0)
+    if mc_n and mc_n < 10:
+        raise UsageError(f"verify.monte_carlo_samples = {mc_n}: the Monte Carlo's 10 nested boxes need at least 10")
+    if "monte_carlo_samples" in ver and "monte_carlo" not in studies:
+        raise UsageError("verify.monte_carlo_samples: give it with studies = [\"monte_carlo\", ...]")
+    if law == "smc" and any(p.name in ("projection", "augmented_error") or set(p.parameters) & {"projection", "augmented_error"}
+                            for p in params):
+        raise UsageError("parameter: projection and augmented_error act on SRASMC's adaptation; SMC has none")
+    title = d.get("title", path.stem)
+    return TuneSpec(path, str(title), law, scen, variant, files, base, seed, n_unc, radius, tuple(up), params,
+                    tracking, smooth, bound, bounded, max_sat, max_peak, sampler, trials, batch, population, vs,
+                    tuple(studies), mc_n, d)

@@ -1,0 +1,151 @@
+"""The chosen design checked the way the rest of the project checks a controller: the scenario
+job with the tuned variants beside the base ones (the paper's figure layout, the metrics, the
+SSP with the tuned parameter sets), and the spec's studies for the tuned settings against the
+paper's."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
+
+from ..study.cli import SHIPPED as STUDIES
+from .results import TUNED
+from .spec import TuneSpec
+
+VERIFY = "verify"
+
+
+def _run(cmd: list[str], what: str) -> None:
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or [""]
+        raise RuntimeError(f"{what} failed (exit {r.returncode}): {tail[0]}")
+
+
+def _study_spec(spec: TuneSpec, name: str, out: Path, tuned: bool) -> Path:
+    """The shipped study for this law, on the paper's plant, with the paper's settings or the
+    tuned ones (the `tuned_gains` variant)."""
+    with open(STUDIES / f"{name}.toml", "rb") as f:
+        d = tomllib.load(f)
+    lines = [f"# {name} for {spec.law.upper()}, {'tuned' if tuned else 'paper'} settings (written by heli2dof tune)"]
+    with open(STUDIES / f"{name}.toml") as f:
+        body = f.read()
+    # Keep the shipped spec's text; override what differs at the top, where TOML allows it.
+    head = {"laws": [spec.law]}
+    if tuned:
+        head["scenario_file"] = str((out.parent / TUNED).resolve())
+        head["variant"] = "tuned_gains" if spec.variant else spec.tuned_variant
+        head["title"] = f"{d.get('title', name)} -- tuned {spec.law.upper()} settings"
+    kept = [ln for ln in body.splitlines() if not any(ln.startswith(f"{k} ") or ln.startswith(f"{k}=") for k in head)]
+    if name == "monte_carlo" and spec.monte_carlo_samples:
+        # The shipped study's nested boxes with fewer samples (the first `n = ` is its design's).
+        at = next(i for i, ln in enumerate(kept) if ln.startswith("n = "))
+        kept[at] = f"n = {spec.monte_carlo_samples}"
+    for k, v in head.items():
+        lines.append(f"{k} = {json.dumps(v)}")
+    path = out / f"{name}_{'tuned' if tuned else 'paper'}.toml"
+    path.write_text("\n".join(lines + kept) + "\n")
+    tomllib.loads(path.read_text())
+    return path
+
+
+def comparison_figures(spec: TuneSpec, out: Path, fmu_dir: Path, vdir: Path) -> list[str]:
+    """Per scenario, in the paper's layout: the paper's gains and the tuned settings on the base
+    variant (the rig), through the native runner (held bit for bit to the fmpy master)."""
+    import heli2dof_native
+
+    from ..config import load, runs
+    from ..cosim import simulate_native
+    from ..figures import comparison_figure
+    from ..scenarios import DEFAULT_SCENARIOS
+
+    data = load([DEFAULT_SCENARIOS, *spec.scenario_files[1:], out / TUNED])
+    engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
+    names = []
+    for scen in spec.scenarios:
+        chosen = [spec.variant, spec.tuned_variant] if spec.variant else [spec.tuned_variant]
+        by = {r.variant: r for r in runs(data, [scen], [spec.law], True, chosen)}
+        curves = []
+        for v, label in ((spec.variant, "paper's gains"), (spec.tuned_variant, "tuned")):
+            if v in by:
+                curves.append((label, simulate_native(by[v], engine)))
+        where = f"on {spec.variant}" if spec.variant else "on the paper's plant"
+        name = f"fig_tuned_{scen}.png"
+        comparison_figure(curves, f"{scen} {where}: {spec.law.upper()} with the paper's gains and with the tuned settings",
+                          vdir / name)
+        names.append(name)
+    return names
+
+
+def rig_thresholds(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[str], None]) -> list[dict[str, Any]]:
+    """The report's rig thresholds (how much noise, delay and lag S1 on the paper's plant takes
+    before the bound is missed), for the paper's gains and for the tuned settings."""
+    import heli2dof_native
+
+    from .. import rig
+    from ..config import load, runs
+    from ..cosim import simulate_native
+    from ..scenarios import DEFAULT_SCENARIOS
+
+    data = load([DEFAULT_SCENARIOS, *spec.scenario_files[1:], out / TUNED])
+    tuned = "tuned_gains" if spec.variant else spec.tuned_variant
+    by = {r.variant: r for r in runs(data, ["S1"], [spec.law], True, [tuned])}
+    engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
+    sim = lambda r: simulate_native(r, engine)  # noqa: E731
+    quiet = lambda _text: None  # noqa: E731
+    rows = []
+    for sw in rig.SWEEPS:
+        for label, v in (("paper", ""), ("tuned", tuned)):
+            if v in by:
+                stage(f"verification: the S1 threshold of {sw.name}, {label} settings")
+                t = rig.threshold(sw, by[v], sim, quiet)
+                rows.append({"sweep": sw.name, "what": sw.what, "unit": sw.unit, "settings": label,
+                             "largest_pass": t.largest_pass, "smallest_fail": t.smallest_fail})
+    return rows
+
+
+def pass_share(out: Path) -> tuple[int, int]:
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(out / "runs", columns=["passed"]).column("passed").to_pylist()
+    return sum(bool(x) for x in t), len(t)
+
+
+def run_verification(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[str], None], progress: bool
+                     ) -> dict[str, Any]:
+    vdir = out / VERIFY
+    vdir.mkdir(exist_ok=True)
+    py = sys.executable
+    variants = [v for v in ([spec.variant] if spec.variant else [])] + \
+        ([spec.tuned_variant, "tuned_gains"] if spec.variant else [spec.tuned_variant])
+    scen_out = vdir / "scenarios"
+    stage(f"verification: the scenarios {', '.join(spec.scenarios)} with the variants {', '.join(variants)} "
+          f"and the paper's runs")
+    cmd = [py, "-m", "heli2dof.scenarios", "--out", str(scen_out), "--fmu-dir", str(fmu_dir),
+           "--scenario-file", str(out / TUNED), "--scenarios", ",".join(spec.scenarios), "--laws", spec.law,
+           "--variants", ",".join(variants)]
+    if not progress:
+        cmd.append("--no-progress")
+    _run(cmd, "the verification scenario job")
+    metrics = json.loads((scen_out / "metrics.json").read_text())
+    stage("verification: figures of the tuned settings against the paper's gains")
+    figs = comparison_figures(spec, out, fmu_dir, vdir)
+    result: dict[str, Any] = {"scenarios": metrics, "scenario_dir": str(scen_out), "studies": {}, "figures": figs,
+                              "thresholds": rig_thresholds(spec, out, fmu_dir, stage)}
+    for name in spec.verify_studies:
+        shares = {}
+        for tuned in (False, True):
+            sp = _study_spec(spec, name, vdir, tuned)
+            sout = vdir / f"study-{sp.stem}"
+            stage(f"verification: study {sp.stem}")
+            cmd = [py, "-m", "heli2dof.study", str(sp), "--out", str(sout), "--fmu-dir", str(fmu_dir)]
+            if not progress:
+                cmd.append("--no-progress")
+            _run(cmd, f"the verification study {sp.stem}")
+            shares["tuned" if tuned else "paper"] = pass_share(sout)
+        result["studies"][name] = shares
+    return result

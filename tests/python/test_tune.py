@@ -1,0 +1,239 @@
+"""`heli2dof tune`: every spec mistake is one line and exit 2 with nothing written; the same seed
+gives the same trials and design, an interrupted tuning resumes to exactly that; the chosen
+design runs in every route (fmpy master, native runner, SSP under fmpy and under our master)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from heli2dof.tune.cli import main as tune_main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SMALL = """
+title = "small"
+law = "srasmc"
+variant = "laboratory_rig"
+scenarios = ["S1", "S3"]
+seed = {seed}
+stop_time = 4.0
+
+[[parameter]]
+name = "K"
+parameters = ["K_theta", "K_psi"]
+range = [2.0, 40.0]
+scale = "log"
+
+[[parameter]]
+parameter = "c_theta"
+range = [2.0, 20.0]
+
+[[parameter]]
+parameter = "projection"
+
+[constraints]
+max_time_saturated = 0.9
+
+[optimizer]
+trials = {trials}
+batch = 8
+
+[verify]
+scenarios = {verify}
+"""
+
+
+def small_spec(tmp: Path, seed: int = 7, trials: int = 24, verify: bool = False, name: str = "small.toml") -> Path:
+    p = tmp / name
+    p.write_text(SMALL.format(seed=seed, trials=trials, verify="true" if verify else "false"))
+    return p
+
+
+def run_tune(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "heli2dof.tune", *args, "--no-progress"], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
+
+
+BAD = [
+    ("titel = 'x'", "spec.titel: unknown key (did you mean 'title'?)"),
+    ("scenarios = ['S9']", "scenarios: unknown scenario 'S9'"),
+    ("variant = 'lab_rig'", "variant = 'lab_rig': unknown"),
+    ("law = 'pid'", "law = 'pid': unknown"),
+    ("[[parameter]]\nparameter = 'K_thta'\nrange = [1.0, 2.0]", "Heli2DofController has no variable 'K_thta' (did you mean 'K_theta'?)"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [5.0, 2.0]", "parameter[0].range = [5.0, 2.0]: empty"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [0.0, 2.0]\nscale = 'log'", "a log scale needs LOW > 0"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\nscale = 'cubic'", "parameter[0].scale = 'cubic': unknown"),
+    ("[[parameter]]\nparameter = 'projection'\nrange = [0.0, 1.0]", "projection is Boolean; give choices"),
+    ("[[parameter]]\nparameter = 'theta'\nrange = [0.0, 1.0]", "'theta' is not settable"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[optimizer]\nsampler = 'cmaes'", "optimizer.sampler = 'cmaes': unknown"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[optimizer]\ntrials = 0", "optimizer.trials = 0: expected an integer >= 1"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[objectives]\ntracking = 'iae'", "objectives.tracking = 'iae': unknown"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[constraints]\nmax_time_saturated = 2.0", "a fraction of the run"),
+    ("law = 'smc'\n[[parameter]]\nparameter = 'projection'", "SMC has none"),
+    ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[verify]\nstudies = ['sobol']", "verify.studies = 'sobol': unknown"),
+    ("", "parameter: a tuning needs at least one [[parameter]]"),
+]
+
+
+@pytest.mark.parametrize("text,needle", BAD)
+def test_a_bad_spec_is_one_line_exit_2_and_writes_nothing(tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture[str],
+                                                          text: str, needle: str) -> None:
+    spec = tmp_path / "bad.toml"
+    spec.write_text(text + "\n")
+    out = tmp_path / "out"
+    code = tune_main([str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert err.startswith("heli2dof tune: ") and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_arguments_are_one_line_exit_2(tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = small_spec(tmp_path)
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "x").write_text("")
+    for args, needle in ((["--workers", "0"], "--workers 0: must be >= 1"),
+                         (["--resume"], "holds no tuning"),
+                         (["--scheduler", "localhost:1"], "expected an address like tcp://HOST:PORT")):
+        code = tune_main([str(spec), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), *args])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1 and needle in err, err
+        assert not (tmp_path / "o").exists()
+    assert tune_main([str(spec), "--out", str(full), "--fmu-dir", str(fmu_dir)]) == 2
+    assert "is not an empty folder" in capsys.readouterr().err
+    assert tune_main(["no_such_tuning", "--fmu-dir", str(fmu_dir)]) == 2
+    assert "not a shipped tuning; shipped: laboratory_rig" in capsys.readouterr().err
+
+
+def trials_of(out: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(out / "trials.parquet").to_pylist()
+
+
+def told(out: Path) -> int:
+    """Trials told so far, read from the journal the way a second process would."""
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    try:
+        study = optuna.load_study(study_name="heli2dof-tune", storage=JournalStorage(JournalFileBackend(str(out / "optuna.log"))))
+    except Exception:
+        return 0
+    return sum(t.state.name == "COMPLETE" for t in study.get_trials(deepcopy=False))
+
+
+def test_the_same_seed_gives_the_same_trials_and_an_interrupted_tuning_resumes_to_them(tmp_path: Path) -> None:
+    spec = small_spec(tmp_path, trials=96)
+    a = tmp_path / "a"
+    r = run_tune(str(spec), "--out", str(a))
+    assert r.returncode == 0, r.stderr
+    ta = trials_of(a)
+    assert len(ta) == 96 and all(t["state"] == "COMPLETE" for t in ta)
+    # Interrupted once some batches are told, then resumed.
+    b = tmp_path / "b"
+    p = subprocess.Popen([sys.executable, "-m", "heli2dof.tune", str(spec), "--out", str(b), "--no-progress"],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while told(b) < 24 and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert p.poll() is None, "finished before it could be interrupted"
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.kill(p.pid, signal.SIGKILL)
+            p.wait(timeout=30)
+    assert p.returncode == 130, err
+    assert "interrupted;" in err and "--resume" in err and "Traceback" not in err
+    n = told(b)
+    assert 24 <= n < 96
+    assert not (b / "trials.parquet").exists() and not (b / "tuned.toml").exists()
+    r = run_tune(str(spec), "--out", str(b), "--resume")
+    assert r.returncode == 0, r.stderr
+    tb = trials_of(b)
+    keys = ["trial", "K", "c_theta", "projection", "tracking_max_error_pct", "smoothness_total_variation_V", "feasible"]
+    assert [[t[k] for k in keys] for t in tb] == [[t[k] for k in keys] for t in ta]
+    design = lambda d: tomllib.loads((d / "tuned.toml").read_text())  # noqa: E731
+    assert design(a) == design(b)
+    # A different seed is a different search (so the equality above is not a constant).
+    c = tmp_path / "c"
+    r = run_tune(str(small_spec(tmp_path, seed=8, trials=96, name="other.toml")), "--out", str(c))
+    assert r.returncode == 0, r.stderr
+    assert [t["K"] for t in trials_of(c)] != [t["K"] for t in ta]
+    # Resuming a finished tuning runs nothing and writes the same results.
+    r = run_tune(str(spec), "--out", str(a), "--resume")
+    assert r.returncode == 0 and "0 trials run" in r.stderr, r.stderr
+    assert [[t[k] for k in keys] for t in trials_of(a)] == [[t[k] for k in keys] for t in ta]
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    tmp = tmp_path_factory.mktemp("tuned")
+    out = tmp / "out"
+    r = run_tune(str(small_spec(tmp, trials=16, verify=True)), "--out", str(out), "--fmu-dir", str(fmu_dir))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_the_results_say_what_was_chosen_and_why(tuned: Path) -> None:
+    md = (tuned / "tune.md").read_text()
+    assert "## Headline" in md and "**Chosen design**" in md and "## Verification" in md
+    rows = trials_of(tuned)
+    assert len(rows) == 16
+    data = tomllib.loads((tuned / "tuned.toml").read_text())
+    var = data["variant"]["laboratory_rig_tuned"]
+    # The rig preset's plant and controller settings, with the chosen values on top.
+    assert var["plant"]["tau_p"] == 0.02 and var["controller"]["sample_period"] == 0.002
+    chosen = [t for t in rows if t["K"] == var["controller"]["K_theta"]]
+    assert len(chosen) == 1 and chosen[0]["feasible"] and var["controller"]["K_psi"] == var["controller"]["K_theta"]
+    assert data["variant"]["tuned_gains"]["controller"]["c_theta"] == var["controller"]["c_theta"]
+    frag = tomllib.loads((tuned / "study_fragment.toml").read_text())
+    assert frag["variant"] == "laboratory_rig_tuned" and Path(frag["scenario_file"]).is_file()
+    assert (tuned / "pareto.png").stat().st_size > 10_000
+    ver = json.loads((tuned / "verify" / "scenarios" / "metrics.json").read_text())
+    assert {(m["scenario"], m["variant"]) for m in ver["runs"]} >= {
+        (s, v) for s in ("S1", "S3") for v in ("", "laboratory_rig", "laboratory_rig_tuned", "tuned_gains")}
+
+
+def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, tmp_path: Path) -> None:
+    from heli2dof import sspmaster
+    from heli2dof.config import load, runs
+    from heli2dof.cosim import simulate, simulate_native
+    from heli2dof.scenarios import DEFAULT_SCENARIOS
+
+    import heli2dof_native
+
+    data = load([DEFAULT_SCENARIOS, tuned / "tuned.toml"])
+    spec = [r for r in runs(data, ["S3"], ["srasmc"], True, ["laboratory_rig_tuned"]) if r.variant][0]
+    fm = simulate(spec, fmu_dir, 2).columns
+    engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
+    nat = simulate_native(spec, engine).columns
+    for k in ("theta", "psi", "Vp", "Vy", "W_hat_1_1", "g_hat_2_2"):
+        assert np.array_equal(fm[k], nat[k]), k
+    fm3 = simulate(spec, fmu_dir, 3).columns
+    assert np.array_equal(fm3["theta"], fm["theta"])
+    # The verification job's SSP carries the tuned variant as parameter sets.
+    ssp = tuned / "verify" / "scenarios" / "HeliClosedLoop.ssp"
+    ours = sspmaster.run(ssp, "S3_laboratory_rig_tuned", spec.stop_time, spec.step, "ordered")
+    assert np.array_equal(ours["plant.theta"], fm["theta"])
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+
+    r = simulate_ssp(str(ssp), stop_time=spec.stop_time, step_size=spec.step,
+                     parameter_set=read_ssv(str(ssp), resource="resources/S3_laboratory_rig_tuned.ssv"))
+    jac = sspmaster.run(ssp, "S3_laboratory_rig_tuned", spec.stop_time, spec.step, "jacobi")
+    assert np.array_equal(r["plant.theta"], jac["plant.theta"])
