@@ -416,19 +416,30 @@ impl ContinuousAdaptation<'_> {
         m: &Measurement,
     ) -> SMatrix<f64, 14, KNOWNS> {
         let mut d = self.unprojected_rates_jacobian(mode, j, m);
+        self.project_partials(mode, est, &j.out, &mut d);
+        d
+    }
+
+    /// Turn the partials `d` of the rates into those of the projected rates.
+    fn project_partials(
+        &self,
+        mode: Mode,
+        est: &Estimates,
+        out: &ControlOutput,
+        d: &mut SMatrix<f64, 14, KNOWNS>,
+    ) {
         if let (Mode::Adapting, Some(p)) = (mode, &self.cfg.projection) {
-            let (dw, dg) = self.raw_rates(&j.out);
-            let f = self.factor(j.out.s.norm());
+            let (dw, dg) = self.raw_rates(out);
+            let f = self.factor(out.s.norm());
             p.rates_jacobian(
                 &self.cfg.gains,
                 est,
                 (&(dw * f), &(dg * f)),
-                &mut d,
+                d,
                 |k| (K_W..K_G).contains(&k).then(|| k - K_W),
                 |k| (K_G..K_XI).contains(&k).then(|| k - K_G),
             );
         }
-        d
     }
 
     /// Partials of the rates when the output they are computed from is held: only the
@@ -440,18 +451,7 @@ impl ContinuousAdaptation<'_> {
         out: &ControlOutput,
     ) -> SMatrix<f64, 14, KNOWNS> {
         let mut d = SMatrix::<f64, 14, KNOWNS>::zeros();
-        if let (Mode::Adapting, Some(p)) = (mode, &self.cfg.projection) {
-            let (dw, dg) = self.raw_rates(out);
-            let f = self.factor(out.s.norm());
-            p.rates_jacobian(
-                &self.cfg.gains,
-                est,
-                (&(dw * f), &(dg * f)),
-                &mut d,
-                |k| (K_W..K_G).contains(&k).then(|| k - K_W),
-                |k| (K_G..K_XI).contains(&k).then(|| k - K_G),
-            );
-        }
+        self.project_partials(mode, est, out, &mut d);
         d
     }
 
@@ -723,37 +723,30 @@ mod tests {
         }
     }
 
+    fn both_g_laws_and_ramps(cfg: ControllerConfig, seed: &mut u64) {
+        for ramp in [0.0, 0.5] {
+            for g_law in [GLaw::AsPrinted, GLaw::Transposed] {
+                check_law(ControllerConfig { g_law, ..cfg }, ramp, seed);
+            }
+        }
+    }
+
     #[test]
     fn controller_jacobians_match_central_differences() {
         let mut seed = 11;
         let mut cfg = ControllerConfig::paper();
         // A ramp wide enough that many samples land on it.
-        for ramp in [0.0, 0.5] {
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::Transposed;
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::AsPrinted;
-        }
+        both_g_laws_and_ramps(cfg, &mut seed);
         // Projection onto balls small enough that the random estimates reach their boundary
         // layers.
         let est0 = Estimates::nominal(&cfg.p_nom);
         cfg.projection = Some(crate::projection::Projection::new(&est0, 0.12, 0.1, 0.5).unwrap());
-        for ramp in [0.0, 0.5] {
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::Transposed;
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::AsPrinted;
-        }
+        both_g_laws_and_ramps(cfg, &mut seed);
         // The augmented error, with limits low enough that many points saturate (and with
         // the projection, which then acts on the augmented error's rates).
         cfg.augmented_error = true;
         cfg.gains.v_max = Vec2::new(3.0, 2.0);
-        for ramp in [0.0, 0.5] {
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::Transposed;
-            check_law(cfg, ramp, &mut seed);
-            cfg.g_law = GLaw::AsPrinted;
-        }
+        both_g_laws_and_ramps(cfg, &mut seed);
         cfg.projection = None;
         check_law(cfg, 0.0, &mut seed);
         cfg.augmented_error = false;

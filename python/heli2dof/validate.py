@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -205,3 +206,38 @@ def check_run(where: str, step: float, stop_time: float) -> None:
     if stop_time / step > MAX_POINTS:
         raise UsageError(f"{where}stop time {stop_time!r} s at step {step!r} s is {stop_time / step:.3g} points; "
                          f"allowed: at most {MAX_POINTS:.0e} per run")
+
+
+def spec_number(where: str, v: Any) -> float:
+    """A finite number from a TOML spec (not a Boolean), or one line naming the key."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        raise UsageError(f"{where} = {v!r}: expected a finite number")
+    return float(v)
+
+
+def spec_count(where: str, v: Any, least: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < least:
+        raise UsageError(f"{where} = {v!r}: expected an integer >= {least}")
+    return v
+
+
+def spec_table(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """A TOML table whose keys are all among `allowed` (the nearest one named for a misspelling)."""
+    if not isinstance(table, dict):
+        raise UsageError(f"{where}: expected a table, got {table!r}")
+    for k in table:
+        if k not in allowed:
+            raise UsageError(f"{where}.{k}: unknown key{nearest(k, allowed)}; allowed: {', '.join(allowed)}")
+    return table
+
+
+def shipped_spec(text: str, folder: Path, what: str) -> Path:
+    """A spec path, or the name of one shipped in `folder` (`what`: "study", "tuning")."""
+    p = Path(text)
+    if p.is_file() or p.suffix == ".toml" or os.sep in text:
+        return p
+    shipped = folder / f"{text}.toml"
+    if shipped.is_file():
+        return shipped
+    names = sorted(x.stem for x in folder.glob("*.toml"))
+    raise UsageError(f"spec {text!r}: no such file, and not a shipped {what}{nearest(text, names)}; shipped: {', '.join(names)}")

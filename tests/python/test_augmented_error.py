@@ -5,21 +5,19 @@ interfaces."""
 
 from __future__ import annotations
 
-import ctypes as C
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from controller_me import abi_instance, assert_partials_match, buf, me_instance
 from heli2dof.config import RunSpec
 from heli2dof.cosim import simulate
-from heli2dof.fmu import open_instance
 from heli2dof.memaster import simulate_me
 
 W = [f"W_hat_{i}_{j}" for i in range(1, 6) for j in (1, 2)]
 G = [f"g_hat_{a}_{b}" for a in (1, 2) for b in (1, 2)]
 XI = ["xi_theta", "xi_psi"]
-MEASURED = ["theta", "psi", "dtheta", "dpsi"]
 # A point far from the reference (the built-in one starts at rest at 0): saturated outputs.
 FAR = [0.45, -0.6, 1.5, -2.0]
 
@@ -27,24 +25,6 @@ FAR = [0.45, -0.6, 1.5, -2.0]
 def spec(law: str = "srasmc", **controller: Any) -> RunSpec:
     return RunSpec(scenario="S1", variant="step", law=law, title="step", step=1e-3, stop_time=2.0,
                    controller={"reference": "step", **controller})
-
-
-def buf(n: int) -> tuple[np.ndarray, Any]:
-    a = np.zeros(n)
-    return a, a.ctypes.data_as(C.POINTER(C.c_double))
-
-
-def me_instance(fmu_dir: Path, fmi: int, params: dict[str, Any], point: list[float]) -> Any:
-    c = open_instance(fmu_dir, "Heli2DofController", "controller", fmi, True)
-    c.instantiate()
-    c.setup(0.0, 10.0)
-    c.enter_init()
-    c.set(params)
-    c.set_real(c.vrs(MEASURED), point)
-    c.exit_init()
-    c.update_discrete_states()
-    c.enter_continuous_time_mode()
-    return c
 
 
 def phi(x: list[float]) -> np.ndarray:
@@ -93,23 +73,13 @@ def test_model_exchange_rates_are_the_definitions(fmu_dir: Path, fmi: int) -> No
 
 def test_directional_derivatives_at_a_saturated_point_match_central_differences(
         fmu_dir: Path, tmp_path: Path) -> None:
-    from fmi2_abi import OK, Fmu
+    from fmi2_abi import Fmu
     from test_model_exchange import jacobian_fd, knowns_and_unknowns, set_states, states
 
     fmu = Fmu(fmu_dir / "Heli2DofController.fmu", tmp_path)
-    i = fmu.instance(fmu_type=0)
-    lib, c = i.lib, i.c
+    # Only the pitch channel saturated, so that both kinds of row are in the Jacobian.
+    i = abi_instance(fmu, ["augmented_error", "projection"], {"Vp_max": 1.0, "W_hat_radius": 0.1}, [0.01, 0.02, 0.03, -0.02])
     try:
-        assert lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 10.0) == OK
-        assert lib.fmi2EnterInitializationMode(c) == OK
-        for name in ("augmented_error", "projection"):
-            assert lib.fmi2SetBoolean(c, (C.c_uint * 1)(fmu.vr[name]), 1, (C.c_int * 1)(1)) == OK
-        # Only the pitch channel saturated, so that both kinds of row are in the Jacobian.
-        assert i.set_real([fmu.vr[n] for n in MEASURED], [0.01, 0.02, 0.03, -0.02]) == OK
-        assert i.set_real([fmu.vr["Vp_max"], fmu.vr["W_hat_radius"]], [1.0, 0.1]) == OK
-        assert lib.fmi2ExitInitializationMode(c) == OK, i.last
-        assert lib.fmi2NewDiscreteStates(c, C.create_string_buffer(64)) == OK
-        assert lib.fmi2EnterContinuousTimeMode(c) == OK
         x = states(i, fmu.n_states)
         x[14:] = [0.03, -0.02]
         x[:10] = list(np.array(x[:10]) + 0.095 * np.sign(np.arange(10) - 4.5) / np.sqrt(10))
@@ -118,10 +88,7 @@ def test_directional_derivatives_at_a_saturated_point_match_central_differences(
         assert abs(vp) == 1.0 and abs(vy) < 24.0
         knowns, unknowns = knowns_and_unknowns(fmu)
         exact, fd = jacobian_fd(fmu, i, knowns, unknowns)
-        scale = 1.0 + np.abs(fd)
-        worst = np.unravel_index(np.argmax(np.abs(exact - fd) / scale), exact.shape)
-        assert np.all(np.abs(exact - fd) <= 1e-5 * scale), (
-            f"d {unknowns[worst[0]]} / d {knowns[worst[1]]}: exact {exact[worst]}, central difference {fd[worst]}")
+        assert_partials_match(exact, fd, knowns, unknowns)
         # The auxiliary state's rows: -K on itself, nothing on the other channel's xi, and the
         # clamping's excess through g_hat.
         r, q = unknowns.index("der_xi_theta"), unknowns.index("der_xi_psi")

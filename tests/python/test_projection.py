@@ -4,12 +4,12 @@ unprojected rates, and its exact partials match central differences."""
 
 from __future__ import annotations
 
-import ctypes as C
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from controller_me import abi_instance, assert_partials_match, buf, me_instance
 from fmpy import read_model_description
 from heli2dof.config import RunSpec
 from heli2dof.cosim import simulate
@@ -18,7 +18,6 @@ from heli2dof.memaster import simulate_me
 
 W = [f"W_hat_{i}_{j}" for i in range(1, 6) for j in (1, 2)]
 G = [f"g_hat_{a}_{b}" for a in (1, 2) for b in (1, 2)]
-MEASURED = ["theta", "psi", "dtheta", "dpsi"]
 # Unequal adaptation gains, so that the Γ weighting of the operator shows.
 GAINS = {"Gamma1_1": 1e3, "Gamma1_2": 2e2, "Gamma1_3": 5e2, "Gamma1_4": 1e3, "Gamma1_5": 30.0,
          "Gamma2_1": 2.5, "Gamma2_2": 0.7}
@@ -85,31 +84,14 @@ def test_projection_keeps_the_estimates_in_their_balls_in_closed_loop(fmu_dir: P
             assert np.array_equal(cols[n], ref[n]), n
 
 
-def me_instance(fmu_dir: Path, fmi: int, params: dict[str, Any]) -> Any:
-    c = open_instance(fmu_dir, "Heli2DofController", "controller", fmi, True)
-    c.instantiate()
-    c.setup(0.0, 10.0)
-    c.enter_init()
-    c.set({**GAINS, **params})
-    # Away from rest and the dead zone (||s|| >> sigma), unsaturated: adaptation on.
-    c.set_real(c.vrs(MEASURED), [0.05, 0.1, 0.2, -0.1])
-    c.exit_init()
-    c.update_discrete_states()
-    c.enter_continuous_time_mode()
-    return c
-
-
-def buf(n: int) -> tuple[np.ndarray, Any]:
-    a = np.zeros(n)
-    return a, a.ctypes.data_as(C.POINTER(C.c_double))
-
-
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_model_exchange_rates_are_the_operator_on_the_unprojected_rates(fmu_dir: Path, fmi: int) -> None:
     radius, frac, eps = 0.3, 0.4, 0.5
-    on = me_instance(fmu_dir, fmi, {"projection": True, "W_hat_radius": radius, "g_hat_radius_fraction": frac,
-                                    "projection_tolerance": eps})
-    off = me_instance(fmu_dir, fmi, {})
+    # Away from rest and the dead zone (||s|| >> sigma): adaptation on.
+    point = [0.05, 0.1, 0.2, -0.1]
+    on = me_instance(fmu_dir, fmi, {**GAINS, "projection": True, "W_hat_radius": radius, "g_hat_radius_fraction": frac,
+                                    "projection_tolerance": eps}, point)
+    off = me_instance(fmu_dir, fmi, GAINS, point)
     try:
         n = on.n_states()
         x, xp = buf(n)
@@ -167,22 +149,13 @@ def test_bad_projection_settings_are_refused_with_their_name(fmu_dir: Path) -> N
 
 def test_directional_derivatives_with_the_projection_acting_match_central_differences(
         fmu_dir: Path, tmp_path: Path) -> None:
-    from fmi2_abi import OK, Fmu
+    from fmi2_abi import Fmu
     from test_model_exchange import jacobian_fd, knowns_and_unknowns, set_states, states
 
     fmu = Fmu(fmu_dir / "Heli2DofController.fmu", tmp_path)
-    i = fmu.instance(fmu_type=0)
-    lib, c = i.lib, i.c
+    params = {"W_hat_radius": 0.3, "g_hat_radius_fraction": 0.4, "projection_tolerance": 0.5, **GAINS}
+    i = abi_instance(fmu, ["projection"], params, [0.05, 0.1, 0.2, -0.1])
     try:
-        assert lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 1, 10.0) == OK
-        assert lib.fmi2EnterInitializationMode(c) == OK
-        assert lib.fmi2SetBoolean(c, (C.c_uint * 1)(fmu.vr["projection"]), 1, (C.c_int * 1)(1)) == OK
-        params = {"W_hat_radius": 0.3, "g_hat_radius_fraction": 0.4, "projection_tolerance": 0.5, **GAINS}
-        assert i.set_real([fmu.vr[k] for k in params], list(params.values())) == OK, i.last
-        assert i.set_real([fmu.vr[n] for n in MEASURED], [0.05, 0.1, 0.2, -0.1]) == OK
-        assert lib.fmi2ExitInitializationMode(c) == OK, i.last
-        assert lib.fmi2NewDiscreteStates(c, C.create_string_buffer(64)) == OK
-        assert lib.fmi2EnterContinuousTimeMode(c) == OK
         x0 = np.array(states(i, fmu.n_states))
         sigma_g = sigma_min(x0[10:14].reshape(2, 2))
         knowns, unknowns = knowns_and_unknowns(fmu)
@@ -196,10 +169,7 @@ def test_directional_derivatives_with_the_projection_acting_match_central_differ
             x[10:14] += dg / np.linalg.norm(dg) * 0.4 * sigma_g * 0.8
             set_states(i, list(x))
             exact, fd = jacobian_fd(fmu, i, knowns, unknowns)
-            scale = 1.0 + np.abs(fd)
-            worst = np.unravel_index(np.argmax(np.abs(exact - fd) / scale), exact.shape)
-            assert np.all(np.abs(exact - fd) <= 1e-5 * scale), (
-                f"d {unknowns[worst[0]]} / d {knowns[worst[1]]}: exact {exact[worst]}, central difference {fd[worst]}")
+            assert_partials_match(exact, fd, knowns, unknowns)
             # The state columns of the rates are not zero only because of the projection.
             rows = [unknowns.index(f"der_{n}") for n in W]
             cols = [knowns.index(n) for n in W]

@@ -164,6 +164,7 @@ def test_the_same_seed_gives_the_same_trials_and_an_interrupted_tuning_resumes_t
     assert not (b / "trials.parquet").exists() and not (b / "tuned.toml").exists()
     r = run_tune(str(spec), "--out", str(b), "--resume")
     assert r.returncode == 0, r.stderr
+    assert f"resuming: {n} trials told" in r.stderr, r.stderr
     tb = trials_of(b)
     keys = ["trial", "K", "c_theta", "projection", "tracking_max_error_pct", "smoothness_total_variation_V", "feasible"]
     assert [[t[k] for k in keys] for t in tb] == [[t[k] for k in keys] for t in ta]

@@ -42,16 +42,9 @@ def parser(prog: str) -> argparse.ArgumentParser:
 
 
 def resolve_spec(text: str) -> Path:
-    p = Path(text)
-    if p.is_file() or p.suffix == ".toml" or os.sep in text:
-        return p
-    shipped = SHIPPED / f"{text}.toml"
-    if shipped.is_file():
-        return shipped
-    from ..validate import UsageError, nearest
+    from ..validate import shipped_spec
 
-    names = sorted(x.stem for x in SHIPPED.glob("*.toml"))
-    raise UsageError(f"spec {text!r}: no such file, and not a shipped study{nearest(text, names)}; shipped: {', '.join(names)}")
+    return shipped_spec(text, SHIPPED, "study")
 
 
 def stage(t0: float, text: str) -> None:

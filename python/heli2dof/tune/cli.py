@@ -45,16 +45,9 @@ def parser(prog: str) -> argparse.ArgumentParser:
 
 
 def resolve_spec(text: str) -> Path:
-    p = Path(text)
-    if p.is_file() or p.suffix == ".toml" or os.sep in text:
-        return p
-    shipped = SHIPPED / f"{text}.toml"
-    if shipped.is_file():
-        return shipped
-    from ..validate import UsageError, nearest
+    from ..validate import shipped_spec
 
-    names = sorted(x.stem for x in SHIPPED.glob("*.toml"))
-    raise UsageError(f"spec {text!r}: no such file, and not a shipped tuning{nearest(text, names)}; shipped: {', '.join(names)}")
+    return shipped_spec(text, SHIPPED, "tuning")
 
 
 def stage(t0: float, text: str) -> None:
@@ -150,6 +143,12 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         stage(t0, f"{spec.title}: {spec.law.upper()}, {len(spec.params)} parameters, {spec.trials} trials in batches of "
               f"{spec.batch} ({spec.sampler}, seed {spec.seed}), {n_runs} runs per trial ({len(spec.base)} scenarios x "
               f"{len(plant_samples(spec))} plants), on a {cluster.describe}")
+        if args.resume:
+            from .optimize import counts
+
+            told, pending = counts(study)
+            stage(t0, f"resuming: {told} trials told, {len(pending)} asked but not told (evaluated first), "
+                      f"{max(spec.trials - told - len(pending), 0)} to ask")
         from ..study.execute import FmuShipment
 
         ship = FmuShipment(fmus)

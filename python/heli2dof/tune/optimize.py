@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import logging
 import math
+import signal
+import threading
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -27,6 +30,25 @@ from .trials import Score, candidate_runs, plant_samples, score
 
 JOURNAL = "optuna.log"
 STUDY_NAME = "heli2dof-tune"
+
+
+@contextmanager
+def whole() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait until the block is done: asking a batch and telling it are whole
+    in the journal, so that an interrupted tuning leaves either told trials or a batch asked in
+    full, which --resume evaluates as it would have been."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+    old = {sig: signal.signal(sig, lambda n, _f: got.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    if got:
+        raise KeyboardInterrupt
 
 
 def _quiet() -> None:
@@ -159,17 +181,23 @@ def optimize(spec: TuneSpec, study: Any, cluster: Cluster, fmus: dict[str, bytes
         while done < spec.trials:
             if pending:
                 # An interrupted batch: its trials were asked, and their values are in the journal.
-                trials = pending[: spec.trials - done]
-                batch = [(t.number, dict(t.params)) for t in trials]
+                # Optuna has no public call that reopens an asked trial, but `Trial(study, id)` is
+                # how `ask` makes one (optuna is pinned; tests/python/test_tune.py resumes one).
+                from optuna.trial import Trial
+
+                trials = [Trial(study, t._trial_id) for t in pending[: spec.trials - done]]
+                batch = [(t.number, dict(t.params)) for t in pending[: len(trials)]]
                 pending = pending[len(trials):]
             else:
-                first = len(study.get_trials(deepcopy=False))
-                study.sampler = sampler_for(spec, first)
-                trials = [study.ask(dists) for _ in range(min(spec.batch, spec.trials - done))]
+                with whole():
+                    first = len(study.get_trials(deepcopy=False))
+                    study.sampler = sampler_for(spec, first)
+                    trials = [study.ask(dists) for _ in range(min(spec.batch, spec.trials - done))]
                 batch = [(t.number, dict(t.params)) for t in trials]
             scores = evaluate(cluster, ship, spec, key, batch, samples)
-            for t, s in zip(trials, scores):
-                tell(study, t, s)
+            with whole():
+                for t, s in zip(trials, scores):
+                    tell(study, t, s)
             done += len(trials)
             ran += len(trials)
             bar.add(len(trials), best_tracking(study))

@@ -84,8 +84,9 @@ def write_report(spec: TuneSpec, out: Path, rs: list[Row], reference: Score, cho
     if best is None:
         md.append("- No trial was feasible.")
     else:
-        md.append(f"- Best tuned: worst error **{_fmt(best.tracking, ' %')}** (trial {best.number}); the "
-                  f"{spec.bound:g} % bound is **{'met' if met else 'not met'}** on these runs.")
+        md.append(f"- Best tuned: worst error **{_fmt(best.tracking, ' %')}** (trial {best.number}; worst "
+                  f"{spec.smoothness.replace('_', ' ')} {_fmt(best.smoothness)}); the {spec.bound:g} % bound is "
+                  f"**{'met' if met else 'not met'}** on these runs. Its settings: {value_text(spec, best.values)}.")
     if has_aw:
         md.append(f"- Without anti-windup (`freeze_when_saturated` and `augmented_error` off): best "
                   f"{_fmt(no_aw.tracking, ' %') if no_aw else 'n/a (no feasible trial)'}; with one of them on: best "

@@ -16,6 +16,9 @@ from typing import Any
 
 from ..config import LAWS, RunSpec, load, runs
 from ..validate import Catalogue, UsageError, check_data, check_run, check_value, nearest
+from ..validate import spec_count as _count
+from ..validate import spec_number as _num
+from ..validate import spec_table as _keys
 
 TOP_KEYS = ("title", "law", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
             "objectives", "constraints", "optimizer", "verify")
@@ -95,25 +98,10 @@ class TuneSpec:
         return f"{self.variant}_tuned" if self.variant else "tuned"
 
 
-def _num(where: str, v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise UsageError(f"{where} = {v!r}: expected a finite number")
-    return float(v)
 
 
-def _count(where: str, v: Any, least: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < least:
-        raise UsageError(f"{where} = {v!r}: expected an integer >= {least}")
-    return v
 
 
-def _keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
-    if not isinstance(table, dict):
-        raise UsageError(f"{where}: expected a table, got {table!r}")
-    for k in table:
-        if k not in allowed:
-            raise UsageError(f"{where}.{k}: unknown key{nearest(k, allowed)}; allowed: {', '.join(allowed)}")
-    return table
 
 
 def _choice(where: str, v: Any, allowed: tuple[str, ...] | dict[str, str]) -> str:
