@@ -151,7 +151,7 @@ PRESETS = ("laboratory_rig",)
 
 def is_tuned(variant: str) -> bool:
     """A variant `heli2dof tune` wrote (tuned.toml): its settings are what users take away."""
-    return variant.endswith("_tuned") or variant in ("tuned", "tuned_gains")
+    return variant.removesuffix("_smc").endswith("_tuned") or variant.removesuffix("_smc") in ("tuned", "tuned_gains")
 
 
 def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:

@@ -43,7 +43,7 @@ def _scenario_table(spec: TuneSpec, verify: dict[str, Any]) -> list[str]:
     by = {(m["scenario"], m["variant"]): m for m in runs if m["law"] == spec.law}
     cols = ([("", "paper's gains, paper's plant")] + ([(spec.variant, f"paper's gains, {spec.variant}")] if spec.variant else [])
             + [(spec.tuned_variant, f"tuned, {spec.variant or 'paper plant'}")]
-            + ([("tuned_gains", "tuned, paper's plant")] if spec.variant else []))
+            + ([(spec.paper_plant_variant, "tuned, paper's plant")] if spec.variant else []))
     lines = ["| scenario | " + " | ".join(c[1] for c in cols) + " |", "|---|" + "---|" * len(cols)]
     for s in spec.scenarios:
         cells = []

@@ -112,7 +112,7 @@ def scenario_data(spec: TuneSpec) -> dict[str, Any]:
 
 def tuned_variants(spec: TuneSpec, values: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The chosen design as scenario variants: on the base variant (`<variant>_tuned`) and, for a
-    rig preset, the same controller on the paper's plant (`tuned_gains`)."""
+    rig preset, the same controller on the paper's plant (`tuned_gains`; `_smc` for SMC)."""
     ctrl = controller_values(spec, values)
     data = scenario_data(spec)
     out: dict[str, dict[str, Any]] = {}
@@ -123,7 +123,7 @@ def tuned_variants(spec: TuneSpec, values: dict[str, Any]) -> dict[str, dict[str
         base.setdefault("controller", {}).update(ctrl)
         base.pop("group", None)
         out[spec.tuned_variant] = base
-        out["tuned_gains"] = {"title": f"The {spec.variant} tuning's {spec.law.upper()} settings on the paper's plant",
+        out[spec.paper_plant_variant] = {"title": f"The {spec.variant} tuning's {spec.law.upper()} settings on the paper's plant",
                               "laws": [spec.law], "controller": dict(ctrl)}
     else:
         out[spec.tuned_variant] = {"title": f"The tuned {spec.law.upper()} settings", "laws": [spec.law],

@@ -95,7 +95,18 @@ class TuneSpec:
 
     @property
     def tuned_variant(self) -> str:
-        return f"{self.variant}_tuned" if self.variant else "tuned"
+        """The chosen design on the base variant (`laboratory_rig_tuned`, `..._tuned_smc`)."""
+        return (f"{self.variant}_tuned" if self.variant else "tuned") + ("_smc" if self.law == "smc" else "")
+
+    @property
+    def paper_plant_variant(self) -> str:
+        """The chosen controller settings on the paper's plant (with a base variant)."""
+        return "tuned_gains" + ("_smc" if self.law == "smc" else "")
+
+    @property
+    def paper_plant_tuned(self) -> str:
+        """The variant that runs the tuned controller on the paper's plant."""
+        return self.paper_plant_variant if self.variant else self.tuned_variant
 
 
 

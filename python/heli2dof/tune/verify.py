@@ -28,7 +28,7 @@ def _run(cmd: list[str], what: str) -> None:
 
 def _study_spec(spec: TuneSpec, name: str, out: Path, tuned: bool) -> Path:
     """The shipped study for this law, on the paper's plant, with the paper's settings or the
-    tuned ones (the `tuned_gains` variant)."""
+    tuned ones (the `tuned_gains` variant, `tuned_gains_smc` for SMC)."""
     with open(STUDIES / f"{name}.toml", "rb") as f:
         d = tomllib.load(f)
     lines = [f"# {name} for {spec.law.upper()}, {'tuned' if tuned else 'paper'} settings (written by heli2dof tune)"]
@@ -38,7 +38,7 @@ def _study_spec(spec: TuneSpec, name: str, out: Path, tuned: bool) -> Path:
     head = {"laws": [spec.law]}
     if tuned:
         head["scenario_file"] = str((out.parent / TUNED).resolve())
-        head["variant"] = "tuned_gains" if spec.variant else spec.tuned_variant
+        head["variant"] = spec.paper_plant_tuned
         head["title"] = f"{d.get('title', name)} -- tuned {spec.law.upper()} settings"
     kept = [ln for ln in body.splitlines() if not any(ln.startswith(f"{k} ") or ln.startswith(f"{k}=") for k in head)]
     if name == "monte_carlo" and spec.monte_carlo_samples:
@@ -92,7 +92,7 @@ def rig_thresholds(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[st
     from ..scenarios import DEFAULT_SCENARIOS
 
     data = load([DEFAULT_SCENARIOS, *spec.scenario_files[1:], out / TUNED])
-    tuned = "tuned_gains" if spec.variant else spec.tuned_variant
+    tuned = spec.paper_plant_tuned
     by = {r.variant: r for r in runs(data, ["S1"], [spec.law], True, [tuned])}
     engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
     sim = lambda r: simulate_native(r, engine)  # noqa: E731
@@ -121,7 +121,7 @@ def run_verification(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[
     vdir.mkdir(exist_ok=True)
     py = sys.executable
     variants = [v for v in ([spec.variant] if spec.variant else [])] + \
-        ([spec.tuned_variant, "tuned_gains"] if spec.variant else [spec.tuned_variant])
+        ([spec.tuned_variant, spec.paper_plant_variant] if spec.variant else [spec.tuned_variant])
     scen_out = vdir / "scenarios"
     stage(f"verification: the scenarios {', '.join(spec.scenarios)} with the variants {', '.join(variants)} "
           f"and the paper's runs")
