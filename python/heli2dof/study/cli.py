@@ -26,19 +26,39 @@ def parser(prog: str) -> argparse.ArgumentParser:
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="study spec (TOML), or a shipped study: " + ", ".join(sorted(x.stem for x in SHIPPED.glob("*.toml"))))
     p.add_argument("--out", type=Path, help="output folder, new or empty (default: results/study-SPECNAME)")
-    p.add_argument("--scheduler", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
-                   help="address of a running dask.distributed scheduler, e.g. tcp://10.0.0.5:8786 "
-                        "(default: $DASK_SCHEDULER_ADDRESS, else a local cluster)")
-    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
+    add_cluster_arguments(p)
     p.add_argument("--engine", choices=("native", "fmpy"), default="native",
                    help="native (default): chunks run in Rust through the FMUs (heli2dof_native); "
                         "fmpy: through fmpy, about 100x slower")
     p.add_argument("--chunk-size", type=int, help="runs per task (default: the spec's, else 100 native / 4 fmpy)")
     p.add_argument("--resume", action="store_true", help="continue the study in --out: run only the chunks not on disk")
+    add_fmu_arguments(p)
+    return p
+
+
+def add_cluster_arguments(p: argparse.ArgumentParser) -> None:
+    """--scheduler and --workers: where the native engine's tasks run (studies and tunings)."""
+    p.add_argument("--scheduler", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
+                   help="address of a running dask.distributed scheduler, e.g. tcp://10.0.0.5:8786 "
+                        "(default: $DASK_SCHEDULER_ADDRESS, else a local cluster)")
+    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
+
+
+def add_fmu_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("HELI2DOF_FMU_DIR", "target/fmu")),
                    help="folder with Heli2DofPlant.fmu and Heli2DofController.fmu (default: target/fmu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (the stage lines remain)")
-    return p
+
+
+def check_cluster_arguments(args: argparse.Namespace, what: str) -> None:
+    from ..validate import UsageError
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers {args.workers}: must be >= 1")
+    if args.scheduler and args.workers is not None:
+        raise UsageError(f"--workers with --scheduler: the cluster's own workers run the {what}; give one of them")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
+        raise UsageError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:PORT")
 
 
 def resolve_spec(text: str) -> Path:
@@ -64,14 +84,9 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
     show = not args.no_progress
     cluster = None
     try:
-        if args.workers is not None and args.workers < 1:
-            raise UsageError(f"--workers {args.workers}: must be >= 1")
+        check_cluster_arguments(args, "study")
         if args.chunk_size is not None and args.chunk_size < 1:
             raise UsageError(f"--chunk-size {args.chunk_size}: must be >= 1")
-        if args.scheduler and args.workers is not None:
-            raise UsageError("--workers with --scheduler: the cluster's own workers run the study; give one of them")
-        if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
-            raise UsageError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:PORT")
         spec_path = resolve_spec(args.spec)
         from .execute import Plan, default_chunk, fmu_hash, prepare_out, read_fmus, recorded_chunk
         from .spec import load_spec

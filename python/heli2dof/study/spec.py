@@ -220,7 +220,9 @@ def _quantity(where: str, q: Any, base: RunSpec, cat: Catalogue) -> Quantity:
     return Quantity(name, fmu, tuple(params), kind, dist, low, high, mode, mean, std, nominal, bases, unit)
 
 
-def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> RunSpec:
+def scenario_files(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> tuple[list[Path], dict[str, Any]]:
+    """Our scenarios.toml and the spec's `scenario_file` (a path relative to the spec) layered on
+    it, checked against the FMUs: the files and what they hold."""
     files = [builtin]
     if "scenario_file" in d:
         f = d["scenario_file"]
@@ -235,6 +237,11 @@ def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue)
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"scenario_file: {e}") from None
     check_data(data, cat)
+    return files, data
+
+
+def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> RunSpec:
+    _, data = scenario_files(spec_path, d, builtin, cat)
     scen = d.get("scenario")
     names = list(data.get("scenario", {}))
     if not isinstance(scen, str) or scen not in names:

@@ -33,14 +33,12 @@ def parser(prog: str) -> argparse.ArgumentParser:
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="tuning spec (TOML), or a shipped tuning: " + ", ".join(sorted(x.stem for x in SHIPPED.glob("*.toml"))))
     p.add_argument("--out", type=Path, help="output folder, new or empty (default: results/tune-SPECNAME)")
-    p.add_argument("--scheduler", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
-                   help="address of a running dask.distributed scheduler (default: $DASK_SCHEDULER_ADDRESS, else a local cluster)")
-    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core)")
+    from ..study.cli import add_cluster_arguments, add_fmu_arguments
+
+    add_cluster_arguments(p)
     p.add_argument("--resume", action="store_true", help="continue the tuning in --out from its journal")
     p.add_argument("--no-verify", action="store_true", help="skip the verification runs and studies of the chosen design")
-    p.add_argument("--fmu-dir", type=Path, default=Path(os.environ.get("HELI2DOF_FMU_DIR", "target/fmu")),
-                   help="folder with Heli2DofPlant.fmu and Heli2DofController.fmu (default: target/fmu)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (the stage lines remain)")
+    add_fmu_arguments(p)
     return p
 
 
@@ -94,12 +92,9 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
     t0 = time.perf_counter()
     cluster = None
     try:
-        if args.workers is not None and args.workers < 1:
-            raise UsageError(f"--workers {args.workers}: must be >= 1")
-        if args.scheduler and args.workers is not None:
-            raise UsageError("--workers with --scheduler: the cluster's own workers run the tuning; give one of them")
-        if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
-            raise UsageError(f"--scheduler {args.scheduler!r}: expected an address like tcp://HOST:PORT")
+        from ..study.cli import check_cluster_arguments
+
+        check_cluster_arguments(args, "tuning")
         spec_path = resolve_spec(args.spec)
         from ..study.execute import fmu_hash, read_fmus
         from .spec import load_spec

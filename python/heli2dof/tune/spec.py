@@ -14,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..config import LAWS, RunSpec, load, runs
-from ..validate import Catalogue, UsageError, check_data, check_run, check_value, nearest
+from ..config import LAWS, RunSpec, runs
+from ..validate import Catalogue, UsageError, check_run, check_value, nearest
 from ..validate import spec_count as _count
 from ..validate import spec_number as _num
 from ..validate import spec_table as _keys
+from ..study.spec import scenario_files
 
 TOP_KEYS = ("title", "law", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
             "objectives", "constraints", "optimizer", "verify")
@@ -168,20 +169,7 @@ def _param(where: str, p: Any, base: RunSpec, cat: Catalogue) -> Param:
 
 def _base_runs(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue, law: str
                ) -> tuple[tuple[RunSpec, ...], tuple[str, ...], str, tuple[Path, ...]]:
-    files = [builtin]
-    if "scenario_file" in d:
-        f = d["scenario_file"]
-        if not isinstance(f, str):
-            raise UsageError(f"scenario_file = {f!r}: expected a path")
-        p = (spec_path.parent / f).resolve()
-        if not p.is_file():
-            raise UsageError(f"scenario_file = {f!r}: no such file ({p})")
-        files.append(p)
-    try:
-        data = load(files)
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"scenario_file: {e}") from None
-    check_data(data, cat)
+    files, data = scenario_files(spec_path, d, builtin, cat)
     names = list(data.get("scenario", {}))
     scen = d.get("scenarios", ["S1", "S2", "S3", "S4"])
     if not isinstance(scen, list) or not scen or len(set(map(str, scen))) != len(scen):
