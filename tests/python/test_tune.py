@@ -210,6 +210,20 @@ def test_the_results_say_what_was_chosen_and_why(tuned: Path) -> None:
         (s, v) for s in ("S1", "S3") for v in ("", "laboratory_rig", "laboratory_rig_tuned", "tuned_gains")}
 
 
+def test_resuming_a_finished_tuning_writes_its_verification_again(tuned: Path, tmp_path: Path) -> None:
+    import shutil
+
+    again = tmp_path / "again"
+    shutil.copytree(tuned, again)
+    before = trials_of(again)
+    (again / "verify" / "stale.txt").write_text("")
+    spec = next(tuned.parent.glob("*.toml"))
+    r = run_tune(str(spec), "--out", str(again), "--resume")
+    assert r.returncode == 0 and "0 trials run" in r.stderr, r.stderr
+    assert trials_of(again) == before
+    assert not (again / "verify" / "stale.txt").exists() and (again / "verify" / "scenarios" / "metrics.json").is_file()
+
+
 def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, tmp_path: Path) -> None:
     from heli2dof import sspmaster
     from heli2dof.config import load, runs

@@ -6,6 +6,7 @@ paper's."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -118,7 +119,10 @@ def pass_share(out: Path) -> tuple[int, int]:
 def run_verification(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[str], None], progress: bool
                      ) -> dict[str, Any]:
     vdir = out / VERIFY
-    vdir.mkdir(exist_ok=True)
+    # Derived from tuned.toml alone: a resumed or repeated tuning writes it again from scratch
+    # (a study refuses an --out that holds one).
+    shutil.rmtree(vdir, ignore_errors=True)
+    vdir.mkdir()
     py = sys.executable
     variants = [v for v in ([spec.variant] if spec.variant else [])] + \
         ([spec.tuned_variant, spec.paper_plant_variant] if spec.variant else [spec.tuned_variant])
