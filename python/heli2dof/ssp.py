@@ -157,13 +157,15 @@ def is_tuned(variant: str) -> bool:
 def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:
     """One parameter set per paper scenario and law: `S1` (SRASMC), `S1_smc`, ...; the same on
     the laboratory rig preset, `S1_laboratory_rig`, `S1_laboratory_rig_smc`, ..., and on every
-    tuned variant of the scenario files (`S1_laboratory_rig_tuned`, ...); with the step and stop
+    tuned variant of the scenario files (`S1_laboratory_rig_tuned`, `S1_laboratory_rig_tuned_smc`, ...); with the step and stop
     time of the scenarios' runs."""
     specs = runs(data, None, None, False)
     presets = [p for p in PRESETS if p in data.get("variant", {})]
     presets += [v for v in data.get("variant", {}) if is_tuned(v) and v not in presets]
     rig = [s for s in runs(data, None, None, True, presets) if s.variant] if presets else []
-    name = lambda s: s.scenario + (f"_{s.variant}" if s.variant else "") + ("" if s.law == "srasmc" else "_smc")  # noqa: E731
+    # A tuned SMC variant names its law already (`laboratory_rig_tuned_smc`): S1_laboratory_rig_tuned_smc.
+    name = lambda s: s.scenario + (f"_{s.variant}" if s.variant else "") + (  # noqa: E731
+        "" if s.law == "srasmc" or s.variant.endswith("_smc") else "_smc")
     return {"specs": {name(s): s for s in specs + rig},
             "step": specs[0].step if specs else 1e-3, "stop": specs[0].stop_time if specs else 10.0}
 

@@ -433,6 +433,25 @@ def test_the_same_study_on_a_real_cluster_gives_identical_rows(embedded: Path, c
     assert (cached / "Heli2DofPlant.fmu").read_bytes() == (fmu_dir / "Heli2DofPlant.fmu").read_bytes()
 
 
+def test_a_tuning_on_a_real_cluster_gives_the_embedded_clusters_trials(cluster: LocalDask, fmu_dir: Path,
+                                                                        tmp_path: Path) -> None:
+    """`heli2dof tune --scheduler`: the same candidates, scored by the workers of a hand-started
+    cluster, tell the same trials as the embedded cluster's (both laws, no verification)."""
+    from heli2dof.tune.cli import main as tune_main
+
+    spec = tmp_path / "t.toml"
+    spec.write_text('laws = ["srasmc", "smc"]\nvariant = "laboratory_rig"\nscenarios = ["S1"]\nstop_time = 2.0\n'
+                    '[[parameter]]\nparameter = "K_theta"\nrange = [2.0, 40.0]\nscale = "log"\n'
+                    '[[parameter]]\nparameter = "sigma"\nrange = [0.01, 0.2]\n'
+                    '[optimizer]\ntrials = { srasmc = 12, smc = 6 }\nbatch = 6\n[verify]\nscenarios = false\n')
+    args = [str(spec), "--fmu-dir", str(fmu_dir), "--no-progress"]
+    assert tune_main(args + ["--out", str(tmp_path / "here")]) == 0
+    assert tune_main(args + ["--out", str(tmp_path / "there"), "--scheduler", cluster.address]) == 0
+    here, there = (pq.read_table(tmp_path / d / "trials.parquet").to_pylist() for d in ("here", "there"))
+    assert len(here) == 18 and [r["law"] for r in here].count("smc") == 6
+    assert here == there
+
+
 def test_dask_scheduler_address_from_the_environment(cluster: LocalDask, fmu_dir: Path, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch,
                                                      capsys: pytest.CaptureFixture[str]) -> None:

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 SMALL = """
 title = "small"
-law = "srasmc"
+{law}
 variant = "laboratory_rig"
 scenarios = ["S1", "S3"]
 seed = {seed}
@@ -52,9 +52,10 @@ scenarios = {verify}
 """
 
 
-def small_spec(tmp: Path, seed: int = 7, trials: int = 24, verify: bool = False, name: str = "small.toml") -> Path:
+def small_spec(tmp: Path, seed: int = 7, trials: int | str = 24, verify: bool = False, name: str = "small.toml",
+               law: str = 'law = "srasmc"') -> Path:
     p = tmp / name
-    p.write_text(SMALL.format(seed=seed, trials=trials, verify="true" if verify else "false"))
+    p.write_text(SMALL.format(seed=seed, trials=trials, verify="true" if verify else "false", law=law))
     return p
 
 
@@ -63,6 +64,7 @@ def run_tune(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[st
                           cwd=ROOT, timeout=timeout)
 
 
+K_ONLY = "[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]"
 BAD = [
     ("titel = 'x'", "spec.titel: unknown key (did you mean 'title'?)"),
     ("scenarios = ['S9']", "scenarios: unknown scenario 'S9'"),
@@ -78,7 +80,19 @@ BAD = [
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[optimizer]\ntrials = 0", "optimizer.trials = 0: expected an integer >= 1"),
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[objectives]\ntracking = 'iae'", "objectives.tracking = 'iae': unknown"),
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[constraints]\nmax_time_saturated = 2.0", "a fraction of the run"),
-    ("law = 'smc'\n[[parameter]]\nparameter = 'projection'", "SMC has none"),
+    ("law = 'smc'\n[[parameter]]\nparameter = 'projection'", "projection acts on SRASMC's adaptation; SMC has none"),
+    ("law = 'smc'\n[[parameter]]\nparameter = 'Gamma2_1'\nrange = [0.1, 1.0]", "Gamma2_1 acts on SRASMC's adaptation"),
+    ("law = 'smc'\nlaws = ['smc']", "give law = \"NAME\" or laws = [\"NAME\", ...], not both"),
+    ("laws = ['smc', 'pid']", "laws = 'pid': unknown"),
+    ("laws = []", "laws = []: expected a non-empty list of distinct laws"),
+    ("laws = ['smc', 'smc']", "expected a non-empty list of distinct laws"),
+    (f"laws = ['srasmc', 'smc']\n{K_ONLY}\n[optimizer]\ntrials = {{ srasmc = 8 }}", "optimizer.trials: no budget for smc"),
+    (f"laws = ['srasmc', 'smc']\n{K_ONLY}\n[optimizer]\ntrials = {{ srasmc = 8, smc = 8, pid = 2 }}",
+     "optimizer.trials.pid: not a law of this spec"),
+    (f"laws = ['srasmc', 'smc']\n{K_ONLY}\n[optimizer]\ntrials = {{ srasmc = 8, smc = 0 }}",
+     "optimizer.trials.smc = 0: expected an integer >= 1"),
+    ("laws = ['srasmc', 'smc']\n[[parameter]]\nparameter = 'sigma'\nrange = [0.01, 0.1]",
+     "none of the tuned parameters acts on SMC"),
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[verify]\nstudies = ['sobol']", "verify.studies = 'sobol': unknown"),
     ("", "parameter: a tuning needs at least one [[parameter]]"),
 ]
@@ -129,7 +143,7 @@ def told(out: Path) -> int:
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     try:
-        study = optuna.load_study(study_name="heli2dof-tune", storage=JournalStorage(JournalFileBackend(str(out / "optuna.log"))))
+        study = optuna.load_study(study_name="heli2dof-tune-srasmc", storage=JournalStorage(JournalFileBackend(str(out / "optuna.log"))))
     except Exception:
         return 0
     return sum(t.state.name == "COMPLETE" for t in study.get_trials(deepcopy=False))
@@ -164,7 +178,7 @@ def test_the_same_seed_gives_the_same_trials_and_an_interrupted_tuning_resumes_t
     assert not (b / "trials.parquet").exists() and not (b / "tuned.toml").exists()
     r = run_tune(str(spec), "--out", str(b), "--resume")
     assert r.returncode == 0, r.stderr
-    assert f"resuming: {n} trials told" in r.stderr, r.stderr
+    assert f"resuming SRASMC: {n} trials told" in r.stderr, r.stderr
     tb = trials_of(b)
     keys = ["trial", "K", "c_theta", "projection", "tracking_max_error_pct", "smoothness_total_variation_V", "feasible"]
     assert [[t[k] for k in keys] for t in tb] == [[t[k] for k in keys] for t in ta]
@@ -183,31 +197,69 @@ def test_the_same_seed_gives_the_same_trials_and_an_interrupted_tuning_resumes_t
 
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    """A verified tuning of both laws (SMC tunes K and c_theta; projection is SRASMC's alone)."""
     tmp = tmp_path_factory.mktemp("tuned")
     out = tmp / "out"
-    r = run_tune(str(small_spec(tmp, trials=16, verify=True)), "--out", str(out), "--fmu-dir", str(fmu_dir))
+    spec = small_spec(tmp, trials="{ srasmc = 16, smc = 8 }", verify=True, law='laws = ["srasmc", "smc"]')
+    r = run_tune(str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir))
     assert r.returncode == 0, r.stderr
     return out
 
 
 def test_the_results_say_what_was_chosen_and_why(tuned: Path) -> None:
     md = (tuned / "tune.md").read_text()
-    assert "## Headline" in md and "**Chosen design**" in md and "## Verification" in md
+    assert "## Headline" in md and "**Chosen design**" in md and "### Verification" in md
+    assert "| SRASMC | " in md and "| SMC | " in md and "## SRASMC" in md and "## SMC" in md
     rows = trials_of(tuned)
-    assert len(rows) == 16
+    assert len(rows) == 24 and [r["law"] for r in rows] == ["srasmc"] * 16 + ["smc"] * 8
+    # SMC has no adaptation: the projection dimension is SRASMC's alone.
+    assert all(r["projection"] is None for r in rows if r["law"] == "smc")
+    assert all(r["projection"] is not None and r["K"] is not None for r in rows if r["law"] == "srasmc")
     data = tomllib.loads((tuned / "tuned.toml").read_text())
-    var = data["variant"]["laboratory_rig_tuned"]
-    # The rig preset's plant and controller settings, with the chosen values on top.
-    assert var["plant"]["tau_p"] == 0.02 and var["controller"]["sample_period"] == 0.002
-    chosen = [t for t in rows if t["K"] == var["controller"]["K_theta"]]
-    assert len(chosen) == 1 and chosen[0]["feasible"] and var["controller"]["K_psi"] == var["controller"]["K_theta"]
-    assert data["variant"]["tuned_gains"]["controller"]["c_theta"] == var["controller"]["c_theta"]
-    frag = tomllib.loads((tuned / "study_fragment.toml").read_text())
-    assert frag["variant"] == "laboratory_rig_tuned" and Path(frag["scenario_file"]).is_file()
+    for law, var_name, gains, frag_name in (("srasmc", "laboratory_rig_tuned", "tuned_gains", "study_fragment.toml"),
+                                            ("smc", "laboratory_rig_tuned_smc", "tuned_gains_smc", "study_fragment_smc.toml")):
+        var = data["variant"][var_name]
+        assert var["laws"] == [law]
+        # The rig preset's plant and controller settings, with the chosen values on top.
+        assert var["plant"]["tau_p"] == 0.02 and var["controller"]["sample_period"] == 0.002
+        chosen = [t for t in rows if t["law"] == law and t["K"] == var["controller"]["K_theta"]]
+        assert len(chosen) == 1 and chosen[0]["feasible"] and var["controller"]["K_psi"] == var["controller"]["K_theta"]
+        assert data["variant"][gains]["controller"]["c_theta"] == var["controller"]["c_theta"]
+        assert ("projection" in var["controller"]) == (law == "srasmc")
+        frag = tomllib.loads((tuned / frag_name).read_text())
+        assert frag["variant"] == var_name and frag["laws"] == [law] and Path(frag["scenario_file"]).is_file()
     assert (tuned / "pareto.png").stat().st_size > 10_000
     ver = json.loads((tuned / "verify" / "scenarios" / "metrics.json").read_text())
-    assert {(m["scenario"], m["variant"]) for m in ver["runs"]} >= {
-        (s, v) for s in ("S1", "S3") for v in ("", "laboratory_rig", "laboratory_rig_tuned", "tuned_gains")}
+    got = {(m["scenario"], m["law"], m["variant"]) for m in ver["runs"]}
+    assert got >= {(s, "srasmc", v) for s in ("S1", "S3") for v in ("", "laboratory_rig", "laboratory_rig_tuned", "tuned_gains")}
+    assert got >= {(s, "smc", v) for s in ("S1", "S3") for v in ("", "laboratory_rig", "laboratory_rig_tuned_smc", "tuned_gains_smc")}
+    assert {f.name for f in (tuned / "verify").glob("fig_tuned*.png")} == {
+        f"fig_tuned{x}_{s}.png" for x in ("", "_smc") for s in ("S1", "S3")}
+
+
+def test_what_bounds_the_error_is_measured_on_the_most_accurate_design(tuned: Path) -> None:
+    """No design of the small search meets 0.4 % on the rig, so the sweep ran; at f = 1 on the
+    rig it reruns the most accurate trial's own runs, so it must give that trial's error exactly."""
+    from heli2dof.tune.bounds import CONDITIONS, FACTORS
+
+    md = (tuned / "tune.md").read_text()
+    assert "## What bounds it" in md and "![What bounds the error](bandwidth.png)" in md
+    assert (tuned / "bandwidth.png").stat().st_size > 10_000
+    data = json.loads((tuned / "bounds.json").read_text())
+    rows = trials_of(tuned)
+    assert set(data) == {"srasmc", "smc"}
+    for law, sweep in data.items():
+        feasible = [r for r in rows if r["law"] == law and r["feasible"]]
+        best = min(feasible, key=lambda r: (r["tracking_max_error_pct"], r["trial"]))
+        assert sweep["design"]["K"] == best["K"] and sweep["design"]["c_theta"] == best["c_theta"]
+        pts = sweep["points"]
+        assert {(p["condition"], p["factor"]) for p in pts} == {(c[0], f) for c in CONDITIONS for f in FACTORS}
+        at1 = next(p for p in pts if p["condition"] == "rig" and p["factor"] == 1.0)
+        assert at1["worst_error_pct"] == best["tracking_max_error_pct"]
+        # The conditions are different runs: taking the rig effects out changes the error.
+        paper = next(p for p in pts if p["condition"] == "paper_plant" and p["factor"] == 1.0)
+        assert paper["worst_error_pct"] is not None and paper["worst_error_pct"] < at1["worst_error_pct"]
+        assert f"**{law.upper()}**" in md
 
 
 def test_resuming_a_finished_tuning_writes_its_verification_again(tuned: Path, tmp_path: Path) -> None:
@@ -224,7 +276,8 @@ def test_resuming_a_finished_tuning_writes_its_verification_again(tuned: Path, t
     assert not (again / "verify" / "stale.txt").exists() and (again / "verify" / "scenarios" / "metrics.json").is_file()
 
 
-def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("law,variant", [("srasmc", "laboratory_rig_tuned"), ("smc", "laboratory_rig_tuned_smc")])
+def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, law: str, variant: str) -> None:
     from heli2dof import sspmaster
     from heli2dof.config import load, runs
     from heli2dof.cosim import simulate, simulate_native
@@ -233,22 +286,22 @@ def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, tmp_p
     import heli2dof_native
 
     data = load([DEFAULT_SCENARIOS, tuned / "tuned.toml"])
-    spec = [r for r in runs(data, ["S3"], ["srasmc"], True, ["laboratory_rig_tuned"]) if r.variant][0]
+    spec = [r for r in runs(data, ["S3"], [law], True, [variant]) if r.variant][0]
     fm = simulate(spec, fmu_dir, 2).columns
     engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
     nat = simulate_native(spec, engine).columns
-    for k in ("theta", "psi", "Vp", "Vy", "W_hat_1_1", "g_hat_2_2"):
+    for k in ("theta", "psi", "Vp", "Vy") + (("W_hat_1_1", "g_hat_2_2") if law == "srasmc" else ()):
         assert np.array_equal(fm[k], nat[k]), k
     fm3 = simulate(spec, fmu_dir, 3).columns
     assert np.array_equal(fm3["theta"], fm["theta"])
     # The verification job's SSP carries the tuned variant as parameter sets.
     ssp = tuned / "verify" / "scenarios" / "HeliClosedLoop.ssp"
-    ours = sspmaster.run(ssp, "S3_laboratory_rig_tuned", spec.stop_time, spec.step, "ordered")
+    ours = sspmaster.run(ssp, f"S3_{variant}", spec.stop_time, spec.step, "ordered")
     assert np.array_equal(ours["plant.theta"], fm["theta"])
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssv
 
     r = simulate_ssp(str(ssp), stop_time=spec.stop_time, step_size=spec.step,
-                     parameter_set=read_ssv(str(ssp), resource="resources/S3_laboratory_rig_tuned.ssv"))
-    jac = sspmaster.run(ssp, "S3_laboratory_rig_tuned", spec.stop_time, spec.step, "jacobi")
+                     parameter_set=read_ssv(str(ssp), resource=f"resources/S3_{variant}.ssv"))
+    jac = sspmaster.run(ssp, f"S3_{variant}", spec.stop_time, spec.step, "jacobi")
     assert np.array_equal(r["plant.theta"], jac["plant.theta"])

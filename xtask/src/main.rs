@@ -441,9 +441,14 @@ fn setup(with_test_tools: bool) -> Res {
     ensure_native_extension()
 }
 
-/// Write `bytes` to `path` through a temporary file and a rename: no half-written FMU.
+/// Write `bytes` to `path` through a temporary file of this process and a rename: no
+/// half-written FMU. Packaging is deterministic, so an unchanged FMU is left as it is: a host
+/// (or a test) reading it while another `cargo xtask` packages never sees it replaced.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Res {
-    let tmp = path.with_extension("tmp");
+    if std::fs::read(path).is_ok_and(|old| old == bytes) {
+        return Ok(());
+    }
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
     std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()).into())
 }

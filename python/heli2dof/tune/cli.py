@@ -24,7 +24,7 @@ from typing import Any
 
 SHIPPED = Path(__file__).resolve().parent.parent / "tunings"
 MANIFEST = "tune.json"
-FORMAT = 1
+FORMAT = 2  # 2: one study per law in the journal
 
 
 def parser(prog: str) -> argparse.ArgumentParser:
@@ -56,8 +56,11 @@ def _interrupt(_sig: int, _frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-def manifest(spec: Any, fmu_sha: str) -> dict[str, Any]:
-    return {"format": FORMAT, "spec_sha256": spec.sha256, "fmu_sha256": fmu_sha, "spec": spec.raw}
+def manifest(specs: tuple[Any, ...], fmu_sha: str) -> dict[str, Any]:
+    import hashlib
+
+    sha = hashlib.sha256("".join(s.sha256 for s in specs).encode()).hexdigest()
+    return {"format": FORMAT, "spec_sha256": sha, "fmu_sha256": fmu_sha, "spec": specs[0].raw}
 
 
 def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
@@ -84,6 +87,21 @@ def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
         raise UsageError(f"--out {out}: exists and is not an empty folder; choose a new or empty folder")
 
 
+def _reporter(spec: Any, study: Any, t0: float, quiet: bool) -> Any:
+    """Without the bar, a line every 15 s, so that a long tuning is never silent."""
+    last = [time.perf_counter()]
+
+    def report(done: int) -> None:
+        if quiet and (time.perf_counter() - last[0] >= 15.0 or done >= spec.trials):
+            last[0] = time.perf_counter()
+            from .optimize import best_tracking
+
+            best = best_tracking(study)
+            stage(t0, f"{spec.law.upper()}: {done} of {spec.trials} trials told, best feasible worst error "
+                      + (f"{best:.4g} %" if best < float("inf") else "none yet"))
+    return report
+
+
 def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
     args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
     from ..scenarios import DEFAULT_SCENARIOS
@@ -101,7 +119,8 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
 
         fmus = read_fmus(args.fmu_dir)
         cat = Catalogue.load(args.fmu_dir / "Heli2DofPlant.fmu", args.fmu_dir / "Heli2DofController.fmu")
-        spec = load_spec(spec_path, cat, DEFAULT_SCENARIOS)
+        specs = load_spec(spec_path, cat, DEFAULT_SCENARIOS)
+        spec = specs[0]
         import importlib.util
 
         if importlib.util.find_spec("heli2dof_native") is None:
@@ -109,7 +128,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         if importlib.util.find_spec("optuna") is None:
             raise UsageError("optuna is not installed in this Python (`cargo xtask setup` installs the pinned requirements)")
         out = args.out or Path("results") / f"tune-{spec_path.stem}"
-        man = manifest(spec, fmu_hash(fmus))
+        man = manifest(specs, fmu_hash(fmus))
         prepare_out(out, man, args.resume)
         from ..study.execute import connect
 
@@ -126,79 +145,91 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
     from .trials import plant_samples
 
     old = signal.signal(signal.SIGTERM, _interrupt)
-    key = man["spec_sha256"][:16]
+    rows_by: dict[str, Any] = {}
     try:
         out.mkdir(parents=True, exist_ok=True)
         if not (out / MANIFEST).exists():
             tmp = out / f".{MANIFEST}.tmp"
             tmp.write_text(json.dumps(man, indent=1, sort_keys=True))
             os.replace(tmp, out / MANIFEST)
-        study = open_study(spec, out, create=not args.resume)
-        n_runs = len(spec.base) * len(plant_samples(spec))
-        stage(t0, f"{spec.title}: {spec.law.upper()}, {len(spec.params)} parameters, {spec.trials} trials in batches of "
-              f"{spec.batch} ({spec.sampler}, seed {spec.seed}), {n_runs} runs per trial ({len(spec.base)} scenarios x "
-              f"{len(plant_samples(spec))} plants), on a {cluster.describe}")
-        if args.resume:
-            from .optimize import counts
-
-            told, pending = counts(study)
-            stage(t0, f"resuming: {told} trials told, {len(pending)} asked but not told (evaluated first), "
-                      f"{max(spec.trials - told - len(pending), 0)} to ask")
         from ..study.execute import FmuShipment
 
         ship = FmuShipment(fmus)
         cluster.client.register_plugin(ship, name=ship.name)
-        reference = evaluate(cluster, ship, spec, key, [(-1, {p.name: p.paper for p in spec.params})], plant_samples(spec))[0]
-        stage(t0, f"the base runs' own settings: worst error {reference.worst_error:.4g} %, worst "
-              f"{spec.smoothness.replace('_', ' ')} {reference.worst_smoothness:.4g}"
-              + (f", {reference.diverged} runs diverged" if reference.diverged else ""))
-        last = [time.perf_counter()]
+        studies, refs, chosen, info = [], {}, {}, {}
+        for s in specs:
+            study = open_study(s, out, create=not args.resume)
+            studies.append(study)
+            n_runs = len(s.base) * len(plant_samples(s))
+            stage(t0, f"{s.title}: {s.law.upper()}, {len(s.params)} parameters, {s.trials} trials in batches of "
+                  f"{s.batch} ({s.sampler}, seed {s.seed}), {n_runs} runs per trial ({len(s.base)} scenarios x "
+                  f"{len(plant_samples(s))} plants), on a {cluster.describe}")
+            if args.resume:
+                from .optimize import counts
 
-        def report(done: int) -> None:
-            # Without the bar, a line every 15 s, so that a long tuning is never silent.
-            if args.no_progress and (time.perf_counter() - last[0] >= 15.0 or done >= spec.trials):
-                last[0] = time.perf_counter()
-                from .optimize import best_tracking
-
-                best = best_tracking(study)
-                stage(t0, f"{done} of {spec.trials} trials told, best feasible worst error "
-                          + (f"{best:.4g} %" if best < float("inf") else "none yet"))
-
-        ran, seconds = optimize(spec, study, cluster, fmus, key, not args.no_progress, report)
-        rs = rows(study)
-        stage(t0, f"{ran} trials run ({seconds:.1f} s, {seconds / max(ran, 1) * 1e3:.0f} ms per trial on "
-              f"{cluster.workers} workers); {len(rs)} told in all")
-        write_trials(spec, study, out)
-        chosen, why = choose(spec, rs)
-        if chosen is not None:
-            write_design(spec, out, chosen, why)
-        pareto_figure(spec, rs, reference, chosen, out / "pareto.png")
+                told, pending = counts(study)
+                stage(t0, f"resuming {s.law.upper()}: {told} trials told, {len(pending)} asked but not told "
+                          f"(evaluated first), {max(s.trials - told - len(pending), 0)} to ask")
+            key = s.sha256[:16]
+            refs[s.law] = ref = evaluate(cluster, ship, s, key, [(-1, {p.name: p.paper for p in s.params})],
+                                         plant_samples(s))[0]
+            stage(t0, f"{s.law.upper()}, the base runs' own settings: worst error {ref.worst_error:.4g} %, worst "
+                  f"{s.smoothness.replace('_', ' ')} {ref.worst_smoothness:.4g}"
+                  + (f", {ref.diverged} runs diverged" if ref.diverged else ""))
+            ran, seconds = optimize(s, study, cluster, fmus, key, not args.no_progress,
+                                    _reporter(s, study, t0, args.no_progress))
+            rows_by[s.law] = rs = rows(s, study)
+            stage(t0, f"{s.law.upper()}: {ran} trials run ({seconds:.1f} s, {seconds / max(ran, 1) * 1e3:.0f} ms per "
+                  f"trial on {cluster.workers} workers); {len(rs)} told in all")
+            pick, why = choose(s, rs)
+            if pick is not None:
+                chosen[s.law] = (pick, why)
+            info[s.law] = {"ran": ran, "seconds": seconds, "told": len(rs)}
+        write_trials(specs, studies, out)
+        if chosen:
+            write_design(specs, out, chosen)
+        pareto_figure(specs, rows_by, refs, chosen, out / "pareto.png")
         verify: dict[str, Any] = {}
-        if chosen is not None and spec.verify_scenarios and not args.no_verify:
+        bounds: dict[str, list[str]] = {}
+        drew = False
+        if chosen and spec.verify_scenarios and not args.no_verify:
+            from . import bounds as bounds_mod
+            from .report import best_of
+
+            sweeps = {}
+            for s in specs:
+                best = best_of(rows_by[s.law])
+                if best is not None and best.tracking > s.bound:
+                    stage(t0, f"verification: what bounds {s.law.upper()}: c and K of its most accurate design "
+                              f"(trial {best.number}) scaled by {len(bounds_mod.FACTORS)} factors, {len(bounds_mod.CONDITIONS)} ways")
+                    points = bounds_mod.sweep(s, best.values, cluster, ship, s.sha256[:16])
+                    sweeps[s.law] = (best.values, points)
+                    bounds[s.law] = bounds_mod.summary(s, best.values, points)
+            if sweeps:
+                bounds_mod.write_points(sweeps, out / "bounds.json")
+                bounds_mod.figure(specs, sweeps, out / "bandwidth.png")
+                drew = True
             cluster.close()
             cluster = None
             from .verify import run_verification
 
-            verify = run_verification(spec, out, args.fmu_dir, lambda text: stage(t0, text), not args.no_progress)
-        info = {"ran": ran, "seconds": seconds, "told": len(rs), "workers": 0, "elapsed": time.perf_counter() - t0}
-        write_report(spec, out, rs, reference, chosen, why, verify, info)
+            verify = run_verification(specs, list(chosen), out, args.fmu_dir, lambda text: stage(t0, text),
+                                      not args.no_progress)
+        write_report(specs, out, rows_by, refs, chosen, verify, info, bounds, drew)
     except KeyboardInterrupt:
-        from .optimize import counts
+        from .optimize import told_of
 
-        try:
-            done, _ = counts(open_study(spec, out, create=False))
-        except Exception:  # the journal is written by trial; if it cannot be read, say so plainly
-            done = -1
-        have = f"{done} of {spec.trials} trials are" if done >= 0 else "the trials told so far are"
-        print(f"\n{prog}: interrupted; {have} in {out}/optuna.log. Continue with: {prog} {args.spec} --out {out} --resume",
+        have = ", ".join(f"{told_of(s, out)} of {s.trials} {s.law.upper()} trials" for s in specs)
+        print(f"\n{prog}: interrupted; {have} are in {out}/optuna.log. Continue with: {prog} {args.spec} --out {out} --resume",
               file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, old)
         if cluster is not None:
             cluster.close()
+    rs = [r for v in rows_by.values() for r in v]
     print(f"wrote {out}/tune.md, pareto.png, {len(rs)} trials in {out}/trials.parquet"
-          + (f" and the chosen design in {out}/tuned.toml" if chosen is not None else "")
+          + (f" and the chosen designs in {out}/tuned.toml" if chosen else "")
           + f" ({time.perf_counter() - t0:.1f} s)")
     return 0
 

@@ -1,8 +1,8 @@
 """The optimisation: Optuna's sampler asks for a batch of candidates, the batch's runs go to the
 Dask cluster as one task per candidate, and the results are told back in trial order.
 
-- Storage is Optuna's journal file (`optuna.log` in the output folder): every told trial is on
-  disk at once, so an interrupted tuning resumes with `--resume`. Trials asked but not told when
+- Storage is Optuna's journal file (`optuna.log` in the output folder), one study per law: every
+  told trial is on disk at once, so an interrupted tuning resumes with `--resume`. Trials asked but not told when
   it stopped are evaluated first (their values are in the journal), then the loop goes on.
 - The sampler is seeded afresh for every batch from the spec's seed and the batch's first trial
   number: what it asks depends only on the journal's content, so the same seed gives the same
@@ -29,7 +29,6 @@ from .spec import TuneSpec
 from .trials import Score, candidate_runs, plant_samples, score
 
 JOURNAL = "optuna.log"
-STUDY_NAME = "heli2dof-tune"
 
 
 @contextmanager
@@ -80,18 +79,38 @@ def sampler_for(spec: TuneSpec, first_trial: int) -> Any:
 
 
 def open_study(spec: TuneSpec, out: Path, create: bool) -> Any:
+    """This law's study in the journal: new, or (resuming) the one there; a resumed tuning whose
+    interruption came before this law's study was made makes it now."""
     import optuna
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
 
     _quiet()
     storage = JournalStorage(JournalFileBackend(str(out / JOURNAL)))
-    if create:
-        study = optuna.create_study(study_name=STUDY_NAME, storage=storage, directions=["minimize", "minimize"],
-                                    sampler=sampler_for(spec, 0))
-        study.set_metric_names(["tracking", "smoothness"])
-        return study
-    return optuna.load_study(study_name=STUDY_NAME, storage=storage, sampler=sampler_for(spec, 0))
+    if not create:
+        try:
+            return optuna.load_study(study_name=spec.study_name, storage=storage, sampler=sampler_for(spec, 0))
+        except KeyError:
+            pass
+    study = optuna.create_study(study_name=spec.study_name, storage=storage, directions=["minimize", "minimize"],
+                                sampler=sampler_for(spec, 0))
+    study.set_metric_names(["tracking", "smoothness"])
+    return study
+
+
+def told_of(spec: TuneSpec, out: Path) -> int:
+    """Trials of this law in the journal, 0 if there is none or it cannot be read (said plainly
+    by the caller); it writes nothing."""
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    _quiet()
+    try:
+        study = optuna.load_study(study_name=spec.study_name, storage=JournalStorage(JournalFileBackend(str(out / JOURNAL))))
+        return counts(study)[0]
+    except Exception:  # noqa: BLE001 -- an interrupt handler: the count is a courtesy
+        return 0
 
 
 def counts(study: Any) -> tuple[int, list[Any]]:
@@ -111,13 +130,14 @@ class Progress:
     total: int
     done: int
     enabled: bool
+    desc: str = "tune"
     bar: Any = None
 
     def __post_init__(self) -> None:
         if self.enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, initial=self.done, unit="trial", desc="tune", dynamic_ncols=True,
+            self.bar = tqdm(total=self.total, initial=self.done, unit="trial", desc=self.desc, dynamic_ncols=True,
                             smoothing=0.1, mininterval=0.5)
 
     def add(self, n: int, best: float) -> None:
@@ -174,7 +194,7 @@ def optimize(spec: TuneSpec, study: Any, cluster: Cluster, fmus: dict[str, bytes
     samples = plant_samples(spec)
     dists = distributions(spec)
     done, pending = counts(study)
-    bar = Progress(spec.trials, done, progress)
+    bar = Progress(spec.trials, done, progress, f"tune {spec.law}")
     t0 = time.perf_counter()
     ran = 0
     try:

@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from .results import FRAGMENT, TUNED, Row, pareto
+from .results import TUNED, Row, pareto
 from .spec import TuneSpec
 from .trials import Score
 
@@ -61,80 +61,121 @@ def _scenario_table(spec: TuneSpec, verify: dict[str, Any]) -> list[str]:
     return lines
 
 
-def write_report(spec: TuneSpec, out: Path, rs: list[Row], reference: Score, chosen: Row | None, why: str,
-                 verify: dict[str, Any], info: dict[str, Any]) -> None:
-    front = pareto(rs)
-    best = best_of(rs)
-    no_aw = best_of([r for r in rs if not _aw(spec, r)])
-    with_aw = best_of([r for r in rs if _aw(spec, r)])
-    has_aw = any(set(p.parameters) & set(ANTI_WINDUP) for p in spec.params)
+def _headline(specs: tuple[TuneSpec, ...], rows_by: dict[str, list[Row]], refs: dict[str, Score],
+              chosen: dict[str, tuple[Row, str]]) -> list[str]:
+    spec = specs[0]
+    sm = spec.smoothness.replace("_", " ")
+    lines = [f"Worst {spec.tracking.replace('_', ' ')} after the move over the base runs (and the worst {sm} "
+             f"beside it); the bound is {spec.bound:g} %.", "",
+             "| law | the paper's gains | best tuned | best without anti-windup | best with anti-windup | chosen | "
+             f"{spec.bound:g} % met |", "|---|---|---|---|---|---|---|"]
+    for s in specs:
+        rs = rows_by.get(s.law, [])
+        ref = refs[s.law]
+        best = best_of(rs)
+        has_aw = any(set(p.parameters) & set(ANTI_WINDUP) for p in s.params)
+        no_aw = best_of([r for r in rs if not _aw(s, r)])
+        with_aw = best_of([r for r in rs if _aw(s, r)])
+
+        def cell(r: Row | None) -> str:
+            return "no feasible trial" if r is None else f"{_fmt(r.tracking, ' %')} / {_fmt(r.smoothness)}"
+
+        paper = (f"**{_fmt(ref.worst_error, ' %')}** / {_fmt(ref.worst_smoothness)}"
+                 + (f" ({ref.diverged} runs diverged)" if ref.diverged else ""))
+        lines.append(f"| {s.law.upper()} | {paper} | **{cell(best)}** | "
+                     + (f"{cell(no_aw)} | {cell(with_aw)}" if has_aw and s.law != "smc" else
+                        "n/a: SMC adapts nothing, nothing winds up | n/a" if s.law == "smc" else "not tuned | not tuned")
+                     + f" | {cell(chosen[s.law][0]) if s.law in chosen else 'none'} | "
+                     + ("**met**" if best is not None and best.tracking <= s.bound else "**not met**") + " |")
+    return lines
+
+
+def _verification(spec: TuneSpec, verify: dict[str, Any]) -> list[str]:
+    mine = verify.get("laws", {}).get(spec.law, {})
+    md = [f"Worst error after the move / total variation of the voltages, per scenario "
+          f"(`{Path(verify['scenario_dir']).name}/` holds the full job: figures in the paper's layout, "
+          "CSVs, metrics and report):", ""] + _scenario_table(spec, verify) + [""]
+    ths = mine.get("thresholds", [])
+    if ths:
+        md += ["S1 on the paper's plant, one rig effect swept at a time (as the scenario report's rig thresholds): "
+               "the largest level that still meets the bound, for the paper's gains and for the tuned settings:", "",
+               "| effect | unit | paper's gains | tuned |", "|---|---|---|---|"]
+        for sweep in dict.fromkeys(t["sweep"] for t in ths):
+            cells = []
+            for who in ("paper", "tuned"):
+                t = next((x for x in ths if x["sweep"] == sweep and x["settings"] == who), None)
+                lp = None if t is None else t["largest_pass"]
+                cells.append("fails at the smallest level" if t is not None and lp is None else
+                             "n/a" if t is None else f"{lp:.3g}" + ("" if t["smallest_fail"] is not None else " (the largest tried)"))
+            unit = next(x["unit"] for x in ths if x["sweep"] == sweep)
+            md.append(f"| {sweep} | {unit} | {cells[0]} | {cells[1]} |")
+        md.append("")
+    for f in mine.get("figures", []):
+        md += [f"![{f}](verify/{f})", ""]
+    for name, shares in mine.get("studies", {}).items():
+        (pp, pn), (tp, tn) = shares["paper"], shares["tuned"]
+        md.append(f"- Study `{name}` on the paper's plant: the paper's settings meet the bound on {pp} of {pn} "
+                  f"plants ({pp / max(pn, 1) * 100:.1f} %), the tuned ones on {tp} of {tn} ({tp / max(tn, 1) * 100:.1f} %).")
+    return md + [""]
+
+
+def write_report(specs: tuple[TuneSpec, ...], out: Path, rows_by: dict[str, list[Row]], refs: dict[str, Score],
+                 chosen: dict[str, tuple[Row, str]], verify: dict[str, Any], info: dict[str, dict[str, Any]],
+                 bounds: dict[str, list[str]], bounds_figure: bool) -> None:
+    from .results import fragment_name
+
+    spec = specs[0]
+    names = " and ".join(s.law.upper() for s in specs)
     md = [f"# Tuning: {spec.title}", "",
-          f"{spec.law.upper()} on {', '.join(spec.scenarios)}"
+          f"{names} on {', '.join(spec.scenarios)}"
           + (f" with the `{spec.variant}` variant" if spec.variant else "")
           + f", {1 + spec.uncertainty_n} plants each (the nominal one"
           + (f" and {spec.uncertainty_n} samples of +-{spec.uncertainty_radius * 100:g} % on "
              f"{', '.join(spec.uncertainty_parameters)})" if spec.uncertainty_n else ")")
           + f". Objectives: the worst {spec.tracking.replace('_', ' ')} after the move, and the worst "
-            f"{spec.smoothness.replace('_', ' ')}, over those runs. Optimizer: Optuna {spec.sampler}, "
-            f"{info['told']} trials (seed {spec.seed}).", "", "## Headline", ""]
-    met = best is not None and best.tracking <= spec.bound
-    md.append(f"- The base runs' own settings (the paper's gains): worst error **{_fmt(reference.worst_error, ' %')}**"
-              + (f", {reference.diverged} runs diverged" if reference.diverged else "")
-              + f", worst {spec.smoothness.replace('_', ' ')} {_fmt(reference.worst_smoothness)}.")
-    if best is None:
-        md.append("- No trial was feasible.")
-    else:
-        md.append(f"- Best tuned: worst error **{_fmt(best.tracking, ' %')}** (trial {best.number}; worst "
-                  f"{spec.smoothness.replace('_', ' ')} {_fmt(best.smoothness)}); the {spec.bound:g} % bound is "
-                  f"**{'met' if met else 'not met'}** on these runs. Its settings: {value_text(spec, best.values)}.")
-    if has_aw:
-        md.append(f"- Without anti-windup (`freeze_when_saturated` and `augmented_error` off): best "
-                  f"{_fmt(no_aw.tracking, ' %') if no_aw else 'n/a (no feasible trial)'}; with one of them on: best "
-                  f"{_fmt(with_aw.tracking, ' %') if with_aw else 'n/a (no feasible trial)'}.")
-    if chosen is not None:
-        md += ["", f"**Chosen design** ({why}): trial {chosen.number}, worst error {_fmt(chosen.tracking, ' %')}, "
-                   f"worst {spec.smoothness.replace('_', ' ')} {_fmt(chosen.smoothness)}:", "",
-               value_text(spec, chosen.values) + ".", "",
-               f"It is written as the scenario variant `{spec.tuned_variant}` in `{TUNED}` "
-               f"(`heli2dof scenarios --scenario-file {TUNED} --variants {spec.tuned_variant}`; the job's SSP carries "
-               f"it as parameter sets), and as a study fragment in `{FRAGMENT}`."]
-    if not met and best is not None:
+            f"{spec.smoothness.replace('_', ' ')}, over those runs. Optimizer: Optuna {spec.sampler} (seed {spec.seed}), "
+          + ", ".join(f"{info[s.law]['told']} trials of {s.law.upper()}" for s in specs) + ".", "",
+          "## Headline", ""] + _headline(specs, rows_by, refs, chosen)
+    md += ["", "![Pareto front](pareto.png)", ""]
+    if bounds:
+        md += ["## What bounds it", "",
+               f"No design meets {spec.bound:g} % on these runs for "
+               + " or ".join(law.upper() for law in bounds) + ". The most accurate design's c and K are scaled "
+               "together by f and its base runs run again: as they are, then with the rig's effects taken out one "
+               "group more at a time down to the paper's plant, and on the paper's plant behind the rig's lag sources "
+               "alone (`bandwidth.png`, `bounds.json`):", ""]
+        for law, lines in bounds.items():
+            md += [f"**{law.upper()}**", ""] + lines + [""]
         lag = _lag_text(spec)
-        md += ["", "### What bounds it", "",
-               f"No design meets {spec.bound:g} % on these runs; the best achievable figure is "
-               f"{_fmt(best.tracking, ' %')}. {lag}"]
-    md += ["", "## Trials", "",
-           f"{info['told']} trials told ({info['ran']} run in this invocation, {info['seconds']:.1f} s, "
-           f"{info['seconds'] / max(info['ran'], 1) * 1e3:.0f} ms per trial); "
-           f"{sum(r.feasible for r in rs)} feasible, {len(front)} on the Pareto front. Every trial is a row of "
-           "`trials.parquet`.", "", "![Pareto front](pareto.png)", ""]
-    if verify:
-        md += ["## Verification", "",
-               f"Worst error after the move / total variation of the voltages, per scenario "
-               f"(`{Path(verify['scenario_dir']).name}/` holds the full job: figures in the paper's layout, "
-               "CSVs, metrics and report):", ""] + _scenario_table(spec, verify) + [""]
-        ths = verify.get("thresholds", [])
-        if ths:
-            md += ["S1 on the paper's plant, one rig effect swept at a time (as the scenario report's rig thresholds): "
-                   "the largest level that still meets the bound, for the paper's gains and for the tuned settings:", "",
-                   "| effect | unit | paper's gains | tuned |", "|---|---|---|---|"]
-            for sweep in dict.fromkeys(t["sweep"] for t in ths):
-                cells = []
-                for who in ("paper", "tuned"):
-                    t = next((x for x in ths if x["sweep"] == sweep and x["settings"] == who), None)
-                    lp = None if t is None else t["largest_pass"]
-                    cells.append("fails at the smallest level" if t is not None and lp is None else
-                                 "n/a" if t is None else f"{lp:.3g}" + ("" if t["smallest_fail"] is not None else " (the largest tried)"))
-                unit = next(x["unit"] for x in ths if x["sweep"] == sweep)
-                md.append(f"| {sweep} | {unit} | {cells[0]} | {cells[1]} |")
-            md.append("")
-        for f in verify.get("figures", []):
-            md += [f"![{f}](verify/{f})", ""]
-        for name, shares in verify.get("studies", {}).items():
-            (pp, pn), (tp, tn) = shares["paper"], shares["tuned"]
-            md.append(f"- Study `{name}` on the paper's plant: the paper's settings meet the bound on {pp} of {pn} "
-                      f"plants ({pp / max(pn, 1) * 100:.1f} %), the tuned ones on {tp} of {tn} ({tp / max(tn, 1) * 100:.1f} %).")
-        md.append("")
+        md += [lag, ""] if lag else []
+        if bounds_figure:
+            md += ["![What bounds the error](bandwidth.png)", ""]
+    for s in specs:
+        rs = rows_by.get(s.law, [])
+        front = pareto(rs)
+        best = best_of(rs)
+        i = info[s.law]
+        md += [f"## {s.law.upper()}", "",
+               f"Tuned: {', '.join(f'`{p.name}`' for p in s.params)}"
+               + (" (SRASMC's adaptation settings do not act on SMC)" if s.law == "smc" and len(specs) > 1 else "") + ".",
+               ""]
+        if best is not None:
+            md += [f"Most accurate: trial {best.number}, worst error {_fmt(best.tracking, ' %')}, worst "
+                   f"{s.smoothness.replace('_', ' ')} {_fmt(best.smoothness)}: {value_text(s, best.values)}.", ""]
+        if s.law in chosen:
+            row, why = chosen[s.law]
+            md += [f"**Chosen design** ({why}): trial {row.number}, worst error {_fmt(row.tracking, ' %')}, "
+                   f"worst {s.smoothness.replace('_', ' ')} {_fmt(row.smoothness)}:", "",
+                   value_text(s, row.values) + ".", "",
+                   f"It is written as the scenario variant `{s.tuned_variant}` in `{TUNED}` "
+                   f"(`heli2dof scenarios --scenario-file {TUNED} --variants {s.tuned_variant}`; the job's SSP carries "
+                   f"it as parameter sets), and as a study fragment in `{fragment_name(s)}`.", ""]
+        md += [f"{i['told']} trials told ({i['ran']} run in this invocation, {i['seconds']:.1f} s, "
+               f"{i['seconds'] / max(i['ran'], 1) * 1e3:.0f} ms per trial); "
+               f"{sum(r.feasible for r in rs)} feasible, {len(front)} on the Pareto front. Every trial is a row of "
+               f"`trials.parquet` (`law = \"{s.law}\"`).", ""]
+        if verify and s.law in verify.get("laws", {}):
+            md += ["### Verification", ""] + _verification(s, verify)
     tmp = out / ".tune.md.tmp"
     tmp.write_text("\n".join(md) + "\n")
     os.replace(tmp, out / "tune.md")
@@ -149,6 +190,5 @@ def _lag_text(spec: TuneSpec) -> str:
     lag = [x for x in lag if x]
     if not lag:
         return ""
-    return ("The loop carries " + ", ".join(lag) + ": a phase lag that grows with the bandwidth the gains ask "
-            "for, so a gain high enough to hold the error under the bound destabilises the loop, and one low enough "
-            "to keep it stable leaves the error above it (the Pareto front above).")
+    return ("The base runs' loop carries " + ", ".join(lag) + ": a phase lag that grows with the bandwidth the "
+            "gains ask for.")

@@ -27,6 +27,7 @@ FRAGMENT = "study_fragment.toml"
 
 @dataclass(frozen=True)
 class Row:
+    law: str
     number: int
     values: dict[str, Any]
     tracking: float
@@ -37,31 +38,39 @@ class Row:
     worst_peak: float
 
 
-def rows(study: Any) -> list[Row]:
+def rows(spec: TuneSpec, study: Any) -> list[Row]:
     from optuna.trial import TrialState
 
     out = []
     for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
         a = score_of(t)
-        out.append(Row(t.number, dict(t.params), float(t.values[0]), float(t.values[1]),
+        out.append(Row(spec.law, t.number, dict(t.params), float(t.values[0]), float(t.values[1]),
                        all(c <= 0 for c in a.get("constraints", [1.0])), int(a.get("diverged", 0)),
                        float(a.get("worst_saturated", math.nan)), float(a.get("worst_peak_V", math.nan))))
     return sorted(out, key=lambda r: r.number)
 
 
-def write_trials(spec: TuneSpec, study: Any, out: Path) -> None:
+def write_trials(specs: tuple[TuneSpec, ...], studies: list[Any], out: Path) -> None:
+    """Every law's trials, a row each, with the law in a column; a dimension a law does not tune
+    (SRASMC's adaptation, for SMC) is null in its rows."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from optuna.trial import TrialState
 
-    ts = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
-    data: dict[str, Any] = {"trial": [t.number for t in ts], "state": [t.state.name for t in ts]}
-    for p in spec.params:
+    laws, ts = [], []
+    for spec, study in zip(specs, studies):
+        mine = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
+        laws += [spec.law] * len(mine)
+        ts += mine
+    data: dict[str, Any] = {"law": laws, "trial": [t.number for t in ts], "state": [t.state.name for t in ts]}
+    dims = {p.name: p for spec in specs for p in spec.params}
+    for p in dims.values():
         vals = [t.params.get(p.name) for t in ts]
         data[p.name] = pa.array([None if v is None else bool(v) for v in vals], pa.bool_()) if p.kind == "bool" else \
             pa.array([None if v is None else float(v) for v in vals], pa.float64())
     done = [t.state == TrialState.COMPLETE for t in ts]
+    spec = specs[0]
     data[f"tracking_{spec.tracking_column}"] = [t.values[0] if d else None for t, d in zip(ts, done)]
     data[f"smoothness_{spec.smoothness_column}"] = [t.values[1] if d else None for t, d in zip(ts, done)]
     data["feasible"] = [all(c <= 0 for c in score_of(t).get("constraints", [1.0])) if d else None for t, d in zip(ts, done)]
@@ -159,16 +168,34 @@ def toml_text(variants: dict[str, dict[str, Any]], header: str) -> str:
     return text
 
 
-def write_design(spec: TuneSpec, out: Path, chosen: Row, why: str) -> dict[str, dict[str, Any]]:
-    variants = tuned_variants(spec, chosen.values)
-    header = (f"The design chosen by `heli2dof tune {spec.path.name}` (trial {chosen.number}: {why}).\n"
-              f"Use it with: heli2dof scenarios --scenario-file {out / TUNED} --variants {','.join(variants)}")
-    _write(out / TUNED, toml_text(variants, header))
-    frag = (f"# Paste into a study spec to study the tuned design (heli2dof study SPEC.toml).\n"
-            f"scenario_file = {_toml_value(str((out / TUNED).resolve()))}\n"
-            f"variant = {_toml_value(spec.tuned_variant)}\n")
-    tomllib.loads(frag)
-    _write(out / FRAGMENT, frag)
+def fragment_name(spec: TuneSpec) -> str:
+    return f"study_fragment{spec.suffix}.toml"
+
+
+def write_design(specs: tuple[TuneSpec, ...], out: Path, chosen: dict[str, tuple[Row, str]]) -> dict[str, dict[str, Any]]:
+    """Every law's chosen design in one tuned.toml (their variants' names differ by law), and a
+    study fragment per law."""
+    variants: dict[str, dict[str, Any]] = {}
+    header = []
+    for spec in specs:
+        if spec.law not in chosen:
+            continue
+        row, why = chosen[spec.law]
+        variants.update(tuned_variants(spec, row.values))
+        header.append(f"{spec.law.upper()}: trial {row.number} ({why}).")
+    names = ",".join(variants)
+    text = (f"The designs chosen by `heli2dof tune {specs[0].path.name}`.\n" + "\n".join(header) + "\n"
+            f"Use them with: heli2dof scenarios --scenario-file {out / TUNED} --variants {names}")
+    _write(out / TUNED, toml_text(variants, text))
+    for spec in specs:
+        if spec.law not in chosen:
+            continue
+        frag = (f"# Paste into a study spec to study the tuned {spec.law.upper()} design (heli2dof study SPEC.toml).\n"
+                f"laws = [{_toml_value(spec.law)}]\n"
+                f"scenario_file = {_toml_value(str((out / TUNED).resolve()))}\n"
+                f"variant = {_toml_value(spec.tuned_variant)}\n")
+        tomllib.loads(frag)
+        _write(out / fragment_name(spec), frag)
     return variants
 
 
@@ -178,7 +205,12 @@ def _write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def pareto_figure(spec: TuneSpec, rs: list[Row], reference: Score, chosen: Row | None, path: Path) -> None:
+COLOURS = {"srasmc": ("tab:blue", "tab:orange", "tab:red"), "smc": ("tab:purple", "tab:green", "tab:brown")}
+
+
+def pareto_figure(specs: tuple[TuneSpec, ...], rows_by: dict[str, list[Row]], refs: dict[str, Score],
+                  chosen: dict[str, tuple[Row, str]], path: Path) -> None:
+    """Every law's trials and front on one pair of axes, with its paper's gains and its choice."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -186,33 +218,41 @@ def pareto_figure(spec: TuneSpec, rs: list[Row], reference: Score, chosen: Row |
 
     from ..figures import write_png
 
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    feas = [r for r in rs if r.feasible]
-    bad = [r for r in rs if not r.feasible and r.diverged == 0]
+    fig, ax = plt.subplots(figsize=(10.5, 5.6))
+    bad = [r for rs in rows_by.values() for r in rs if not r.feasible and r.diverged == 0]
     if bad:
         ax.scatter([r.tracking for r in bad], [r.smoothness for r in bad], s=8, c="0.8",
                    label=f"infeasible ({len(bad)}: saturation or peak limit)")
-    if feas:
-        ax.scatter([r.tracking for r in feas], [r.smoothness for r in feas], s=10, c="tab:blue", alpha=0.5,
-                   label=f"feasible trials ({len(feas)})")
-    front = pareto(rs)
-    if front:
-        ax.plot([r.tracking for r in front], [r.smoothness for r in front], "-o", c="tab:orange", ms=4,
-                label=f"Pareto front ({len(front)})")
-    if reference.diverged == 0:
-        ax.scatter([reference.tracking], [reference.smoothness], marker="s", s=70, c="k", zorder=5,
-                   label="the base runs' own settings (paper's gains)")
-    if chosen is not None:
-        ax.scatter([chosen.tracking], [chosen.smoothness], marker="*", s=220, c="tab:red", zorder=6,
-                   label=f"chosen (trial {chosen.number})")
-    ax.axvline(spec.bound, ls="--", c="tab:green", label=f"{spec.bound:g} % bound")
+    for spec in specs:
+        rs = rows_by.get(spec.law, [])
+        trials_c, front_c, pick_c = COLOURS[spec.law]
+        name = spec.law.upper()
+        feas = [r for r in rs if r.feasible]
+        if feas:
+            ax.scatter([r.tracking for r in feas], [r.smoothness for r in feas], s=10, c=trials_c, alpha=0.35,
+                       label=f"{name}: feasible trials ({len(feas)})")
+        front = pareto(rs)
+        if front:
+            ax.plot([r.tracking for r in front], [r.smoothness for r in front], "-o", c=front_c, ms=4,
+                    label=f"{name}: Pareto front ({len(front)})")
+        ref = refs.get(spec.law)
+        if ref is not None and ref.diverged == 0:
+            ax.scatter([ref.tracking], [ref.smoothness], marker="s" if spec.law == "srasmc" else "D", s=70, c="k",
+                       zorder=5, label=f"{name}: the paper's gains (the base runs' own settings)")
+        if spec.law in chosen:
+            row = chosen[spec.law][0]
+            ax.scatter([row.tracking], [row.smoothness], marker="*", s=240, c=pick_c, edgecolors="k", zorder=6,
+                       label=f"{name}: chosen (trial {row.number})")
+    spec = specs[0]
+    ax.axvline(spec.bound, ls="--", c="k", lw=1, label=f"{spec.bound:g} % bound")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(f"worst {spec.tracking.replace('_', ' ')} after the move over the base runs [%]")
     ax.set_ylabel(f"worst {spec.smoothness.replace('_', ' ')} over the base runs [V]")
-    ax.set_title(f"{spec.title}: {spec.law.upper()}, {len(rs)} trials", fontsize=10)
+    n = sum(len(v) for v in rows_by.values())
+    ax.set_title(f"{spec.title}: {', '.join(s.law.upper() for s in specs)}, {n} trials", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     write_png(fig, path)
     plt.close(fig)

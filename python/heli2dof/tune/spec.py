@@ -21,7 +21,7 @@ from ..validate import spec_number as _num
 from ..validate import spec_table as _keys
 from ..study.spec import scenario_files
 
-TOP_KEYS = ("title", "law", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
+TOP_KEYS = ("title", "law", "laws", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
             "objectives", "constraints", "optimizer", "verify")
 UNCERTAINTY_KEYS = ("n", "radius", "parameters")
 PARAMETER_KEYS = ("name", "parameter", "parameters", "range", "scale", "choices")
@@ -35,6 +35,17 @@ SAMPLERS = ("nsga2", "tpe")
 SCALES = ("linear", "log")
 STUDIES = ("robustness_map", "monte_carlo")
 MAX_TRIALS = 100_000
+# What acts on SRASMC's adaptation only: SMC reads c, K, eta, its limits and the rig settings. A
+# spec that tunes both laws tunes these for SRASMC alone.
+ADAPTATION = ("epsilon", "sigma", "g_law", "freeze_when_saturated", "dead_zone_ramp", "projection", "W_hat_radius",
+              "g_hat_radius_fraction", "projection_tolerance", "augmented_error")
+
+
+LOOP_GAINS = ("c_theta", "c_psi", "K_theta", "K_psi")
+
+
+def adaptive_only(name: str) -> bool:
+    return name.startswith(("Gamma1_", "Gamma2_")) or name in ADAPTATION
 
 
 @dataclass(frozen=True)
@@ -79,12 +90,25 @@ class TuneSpec:
     verify_studies: tuple[str, ...]
     monte_carlo_samples: int  # 0: the shipped study's
     raw: dict[str, Any]
+    laws: tuple[str, ...]  # every law the spec tunes (this one is `law`)
+    loop_gains: tuple[tuple[str, float], ...]  # c and K of the base runs (theirs, else the FMU's start)
 
     @property
     def sha256(self) -> str:
-        """What the trials depend on: the spec's content and the base runs it resolved to."""
-        text = json.dumps({"spec": self.raw, "base": [repr(b) for b in self.base]}, sort_keys=True, default=str)
+        """What this law's trials depend on: the spec's content, the law and the base runs."""
+        text = json.dumps({"spec": self.raw, "law": self.law, "base": [repr(b) for b in self.base]}, sort_keys=True,
+                          default=str)
         return hashlib.sha256(text.encode()).hexdigest()
+
+    @property
+    def study_name(self) -> str:
+        """This law's study in the journal."""
+        return f"heli2dof-tune-{self.law}"
+
+    @property
+    def suffix(self) -> str:
+        """What this law's file names and variants carry, so that both laws' sit side by side."""
+        return "_smc" if self.law == "smc" else ""
 
     @property
     def tracking_column(self) -> str:
@@ -97,24 +121,17 @@ class TuneSpec:
     @property
     def tuned_variant(self) -> str:
         """The chosen design on the base variant (`laboratory_rig_tuned`, `..._tuned_smc`)."""
-        return (f"{self.variant}_tuned" if self.variant else "tuned") + ("_smc" if self.law == "smc" else "")
+        return (f"{self.variant}_tuned" if self.variant else "tuned") + self.suffix
 
     @property
     def paper_plant_variant(self) -> str:
         """The chosen controller settings on the paper's plant (with a base variant)."""
-        return "tuned_gains" + ("_smc" if self.law == "smc" else "")
+        return "tuned_gains" + self.suffix
 
     @property
     def paper_plant_tuned(self) -> str:
         """The variant that runs the tuned controller on the paper's plant."""
         return self.paper_plant_variant if self.variant else self.tuned_variant
-
-
-
-
-
-
-
 
 def _choice(where: str, v: Any, allowed: tuple[str, ...] | dict[str, str]) -> str:
     if not isinstance(v, str) or v not in allowed:
@@ -195,8 +212,40 @@ def _base_runs(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue
     return tuple(found), tuple(scen), variant, tuple(files)
 
 
-def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
-    """Read and check a tuning spec; `builtin` is our scenarios.toml, layered under `scenario_file`."""
+def _trials(opt: dict[str, Any], laws: tuple[str, ...]) -> dict[str, int]:
+    """`trials = N` for every law, or `trials = { srasmc = N, smc = M }` with one entry per law."""
+    t = opt.get("trials", 200)
+    if isinstance(t, dict):
+        extra = [k for k in t if k not in laws]
+        if extra:
+            raise UsageError(f"optimizer.trials.{extra[0]}: not a law of this spec; allowed: {', '.join(laws)}")
+        missing = [law for law in laws if law not in t]
+        if missing:
+            raise UsageError(f"optimizer.trials: no budget for {missing[0]}; give one per law ({', '.join(laws)})")
+        out = {law: _count(f"optimizer.trials.{law}", t[law], 1) for law in laws}
+    else:
+        n = _count("optimizer.trials", t, 1)
+        out = {law: n for law in laws}
+    for law, n in out.items():
+        if n > MAX_TRIALS:
+            raise UsageError(f"optimizer.trials = {n} for {law}: allowed: at most {MAX_TRIALS}")
+    return out
+
+
+def _laws(d: dict[str, Any]) -> tuple[str, ...]:
+    if "law" in d and "laws" in d:
+        raise UsageError("laws: give law = \"NAME\" or laws = [\"NAME\", ...], not both")
+    if "laws" in d:
+        ls = d["laws"]
+        if not isinstance(ls, list) or not ls or len(set(map(str, ls))) != len(ls):
+            raise UsageError(f"laws = {ls!r}: expected a non-empty list of distinct laws from {', '.join(LAWS)}")
+        return tuple(_choice("laws", v, LAWS) for v in ls)
+    return (_choice("law", d.get("law", "srasmc"), LAWS),)
+
+
+def load_spec(path: Path, cat: Catalogue, builtin: Path) -> tuple[TuneSpec, ...]:
+    """Read and check a tuning spec, one TuneSpec per law it tunes (in the spec's order);
+    `builtin` is our scenarios.toml, layered under `scenario_file`."""
     try:
         with open(path, "rb") as f:
             d = tomllib.load(f)
@@ -205,7 +254,14 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"tuning spec {path}: not valid TOML: {e}") from None
     _keys("spec", d, TOP_KEYS)
-    law = _choice("law", d.get("law", "srasmc"), LAWS)
+    laws = _laws(d)
+    opt = _keys("optimizer", d.get("optimizer", {}), OPTIMIZER_KEYS)
+    budgets = _trials(opt, laws)
+    return tuple(_load_law(path, d, cat, builtin, law, laws, budgets[law]) for law in laws)
+
+
+def _load_law(path: Path, d: dict[str, Any], cat: Catalogue, builtin: Path, law: str, laws: tuple[str, ...],
+              trials: int) -> TuneSpec:
     base, scen, variant, files = _base_runs(path, d, builtin, cat, law)
     seed = _count("seed", d.get("seed", 0), 0)
 
@@ -225,7 +281,16 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
     ps_raw = d.get("parameter", [])
     if not isinstance(ps_raw, list) or not ps_raw:
         raise UsageError("parameter: a tuning needs at least one [[parameter]]")
-    params = tuple(_param(f"parameter[{i}]", p, base[0], cat) for i, p in enumerate(ps_raw))
+    every_param = [_param(f"parameter[{i}]", p, base[0], cat) for i, p in enumerate(ps_raw)]
+    if law == "smc":
+        for i, p in enumerate(every_param):
+            adaptive = [x for x in p.parameters if adaptive_only(x)]
+            if adaptive and laws == ("smc",):
+                raise UsageError(f"parameter[{i}]: {adaptive[0]} acts on SRASMC's adaptation; SMC has none")
+        every_param = [p for p in every_param if not any(adaptive_only(x) for x in p.parameters)]
+        if not every_param:
+            raise UsageError("parameter: none of the tuned parameters acts on SMC (it reads c, K, eta and the rig settings)")
+    params = tuple(every_param)
     pnames = [p.name for p in params]
     dup = {n for n in pnames if pnames.count(n) > 1}
     if dup:
@@ -254,11 +319,8 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
     if max_peak <= 0:
         raise UsageError(f"constraints.max_peak_voltage = {max_peak!r}: must be > 0 V")
 
-    opt = _keys("optimizer", d.get("optimizer", {}), OPTIMIZER_KEYS)
+    opt = d.get("optimizer", {})
     sampler = _choice("optimizer.sampler", opt.get("sampler", "nsga2"), SAMPLERS)
-    trials = _count("optimizer.trials", opt.get("trials", 200), 1)
-    if trials > MAX_TRIALS:
-        raise UsageError(f"optimizer.trials = {trials}: allowed: at most {MAX_TRIALS}")
     batch = _count("optimizer.batch", opt.get("batch", 16), 1)
     population = _count("optimizer.population", opt.get("population", batch), 2)
     if sampler == "tpe" and "population" in opt:
@@ -278,10 +340,8 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> TuneSpec:
         raise UsageError(f"verify.monte_carlo_samples = {mc_n}: the Monte Carlo's 10 nested boxes need at least 10")
     if "monte_carlo_samples" in ver and "monte_carlo" not in studies:
         raise UsageError("verify.monte_carlo_samples: give it with studies = [\"monte_carlo\", ...]")
-    if law == "smc" and any(p.name in ("projection", "augmented_error") or set(p.parameters) & {"projection", "augmented_error"}
-                            for p in params):
-        raise UsageError("parameter: projection and augmented_error act on SRASMC's adaptation; SMC has none")
     title = d.get("title", path.stem)
     return TuneSpec(path, str(title), law, scen, variant, files, base, seed, n_unc, radius, tuple(up), params,
                     tracking, smooth, bound, bounded, max_sat, max_peak, sampler, trials, batch, population, vs,
-                    tuple(studies), mc_n, d)
+                    tuple(studies), mc_n, d, laws,
+                    tuple((n, float(base[0].controller.get(n, cat.variable(n, "controller", n).start))) for n in LOOP_GAINS))

@@ -48,7 +48,7 @@ def _study_spec(spec: TuneSpec, name: str, out: Path, tuned: bool) -> Path:
         kept[at] = f"n = {spec.monte_carlo_samples}"
     for k, v in head.items():
         lines.append(f"{k} = {json.dumps(v)}")
-    path = out / f"{name}_{'tuned' if tuned else 'paper'}.toml"
+    path = out / f"{name}{spec.suffix}_{'tuned' if tuned else 'paper'}.toml"
     path.write_text("\n".join(lines + kept) + "\n")
     tomllib.loads(path.read_text())
     return path
@@ -75,7 +75,7 @@ def comparison_figures(spec: TuneSpec, out: Path, fmu_dir: Path, vdir: Path) -> 
             if v in by:
                 curves.append((label, simulate_native(by[v], engine)))
         where = f"on {spec.variant}" if spec.variant else "on the paper's plant"
-        name = f"fig_tuned_{scen}.png"
+        name = f"fig_tuned{spec.suffix}_{scen}.png"
         comparison_figure(curves, f"{scen} {where}: {spec.law.upper()} with the paper's gains and with the tuned settings",
                           vdir / name)
         names.append(name)
@@ -102,7 +102,7 @@ def rig_thresholds(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[st
     for sw in rig.SWEEPS:
         for label, v in (("paper", ""), ("tuned", tuned)):
             if v in by:
-                stage(f"verification: the S1 threshold of {sw.name}, {label} settings")
+                stage(f"verification: the S1 threshold of {sw.name}, {spec.law.upper()}, {label} settings")
                 t = rig.threshold(sw, by[v], sim, quiet)
                 rows.append({"sweep": sw.name, "what": sw.what, "unit": sw.unit, "settings": label,
                              "largest_pass": t.largest_pass, "smallest_fail": t.smallest_fail})
@@ -116,40 +116,46 @@ def pass_share(out: Path) -> tuple[int, int]:
     return sum(bool(x) for x in t), len(t)
 
 
-def run_verification(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[str], None], progress: bool
-                     ) -> dict[str, Any]:
+def run_verification(specs: tuple[TuneSpec, ...], laws: list[str], out: Path, fmu_dir: Path,
+                     stage: Callable[[str], None], progress: bool) -> dict[str, Any]:
+    """One scenario job for every law with a chosen design, then per law the figures, the rig
+    thresholds and the studies."""
     vdir = out / VERIFY
     # Derived from tuned.toml alone: a resumed or repeated tuning writes it again from scratch
     # (a study refuses an --out that holds one).
     shutil.rmtree(vdir, ignore_errors=True)
     vdir.mkdir()
     py = sys.executable
-    variants = [v for v in ([spec.variant] if spec.variant else [])] + \
-        ([spec.tuned_variant, spec.paper_plant_variant] if spec.variant else [spec.tuned_variant])
+    chosen = [s for s in specs if s.law in laws]
+    first = chosen[0]
+    variants = ([first.variant] if first.variant else []) + [
+        v for s in chosen for v in ([s.tuned_variant, s.paper_plant_variant] if s.variant else [s.tuned_variant])]
     scen_out = vdir / "scenarios"
-    stage(f"verification: the scenarios {', '.join(spec.scenarios)} with the variants {', '.join(variants)} "
+    stage(f"verification: the scenarios {', '.join(first.scenarios)} with the variants {', '.join(variants)} "
           f"and the paper's runs")
     cmd = [py, "-m", "heli2dof.scenarios", "--out", str(scen_out), "--fmu-dir", str(fmu_dir),
-           "--scenario-file", str(out / TUNED), "--scenarios", ",".join(spec.scenarios), "--laws", spec.law,
-           "--variants", ",".join(variants)]
+           "--scenario-file", str(out / TUNED), "--scenarios", ",".join(first.scenarios),
+           "--laws", ",".join(s.law for s in chosen), "--variants", ",".join(variants)]
     if not progress:
         cmd.append("--no-progress")
     _run(cmd, "the verification scenario job")
     metrics = json.loads((scen_out / "metrics.json").read_text())
-    stage("verification: figures of the tuned settings against the paper's gains")
-    figs = comparison_figures(spec, out, fmu_dir, vdir)
-    result: dict[str, Any] = {"scenarios": metrics, "scenario_dir": str(scen_out), "studies": {}, "figures": figs,
-                              "thresholds": rig_thresholds(spec, out, fmu_dir, stage)}
-    for name in spec.verify_studies:
-        shares = {}
-        for tuned in (False, True):
-            sp = _study_spec(spec, name, vdir, tuned)
-            sout = vdir / f"study-{sp.stem}"
-            stage(f"verification: study {sp.stem}")
-            cmd = [py, "-m", "heli2dof.study", str(sp), "--out", str(sout), "--fmu-dir", str(fmu_dir)]
-            if not progress:
-                cmd.append("--no-progress")
-            _run(cmd, f"the verification study {sp.stem}")
-            shares["tuned" if tuned else "paper"] = pass_share(sout)
-        result["studies"][name] = shares
+    result: dict[str, Any] = {"scenarios": metrics, "scenario_dir": str(scen_out), "laws": {}}
+    for spec in chosen:
+        stage(f"verification: figures of the tuned {spec.law.upper()} settings against the paper's gains")
+        mine: dict[str, Any] = {"figures": comparison_figures(spec, out, fmu_dir, vdir),
+                                "thresholds": rig_thresholds(spec, out, fmu_dir, stage), "studies": {}}
+        for name in spec.verify_studies:
+            shares = {}
+            for tuned in (False, True):
+                sp = _study_spec(spec, name, vdir, tuned)
+                sout = vdir / f"study-{sp.stem}"
+                stage(f"verification: study {sp.stem}")
+                cmd = [py, "-m", "heli2dof.study", str(sp), "--out", str(sout), "--fmu-dir", str(fmu_dir)]
+                if not progress:
+                    cmd.append("--no-progress")
+                _run(cmd, f"the verification study {sp.stem}")
+                shares["tuned" if tuned else "paper"] = pass_share(sout)
+            mine["studies"][name] = shares
+        result["laws"][spec.law] = mine
     return result

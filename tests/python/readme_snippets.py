@@ -1,0 +1,89 @@
+"""The README's code snippets by section, and how to run them exactly as printed, from the project
+root, the way a user following the README runs them. The README tests are split by section so that
+the suite's workers run them side by side; together they run every snippet (test_readme.py holds
+that), each file its sections' in order."""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PIECES = re.compile(r"(^## [^\n]*$)|(^```(\w+)\n(.*?)^```)", re.S | re.M)
+RUNNABLE = ("sh", "python")
+# The sections another file runs (test_readme_studies.py, test_readme_tuning.py); the rest are
+# test_readme.py's.
+APART = ("Studies", "Tuning")
+
+
+def snippets(sections: tuple[str, ...] | None = None, apart: bool = False) -> list[tuple[str, str, str]]:
+    """(section, language, body) of every fenced snippet, in order: those of `sections`, or, with
+    `apart`, of every section not in APART."""
+    out, section = [], ""
+    for m in PIECES.finditer((ROOT / "README.md").read_text()):
+        if m.group(1):
+            section = m.group(1)[3:].strip()
+            continue
+        lang, body = m.group(3), m.group(4)
+        chosen = (section not in APART) if apart else (sections is None or section in sections)
+        if chosen:
+            out.append((section, lang, body))
+    return out
+
+
+def user_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
+
+
+def run(pieces: list[tuple[str, str, str]]) -> int:
+    """Run the snippets in order; commands ending in `&` (a scheduler, workers) run in the
+    background, each in its own session, and are stopped at the end by their process group.
+    Returns how many commands and Python snippets ran."""
+    env = user_env()
+    background: list[subprocess.Popen[bytes]] = []
+    try:
+        ran = _run(pieces, env, background)
+    finally:
+        for p in background:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in background:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+    assert all(p.poll() is not None for p in background)
+    return ran
+
+
+def _run(pieces: list[tuple[str, str, str]], env: dict[str, str], background: list[subprocess.Popen[bytes]]) -> int:
+    ran = 0
+    for _section, lang, body in pieces:
+        if lang == "python":
+            r = subprocess.run([sys.executable, "-c", body], cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
+            assert r.returncode == 0, f"README snippet failed:\n{body}\n{r.stderr[-3000:]}"
+            ran += 1
+            continue
+        for line in body.splitlines():
+            cmd = line.split("  #")[0].strip()
+            if not cmd:
+                continue
+            if cmd == "cargo xtask test":
+                # This suite is that command's last stage: it is running it.
+                assert os.environ.get("HELI2DOF_XTASK_TEST") == "1" or "PYTEST_CURRENT_TEST" in os.environ
+                continue
+            if cmd.endswith("&"):
+                background.append(subprocess.Popen(shlex.split(cmd[:-1]), cwd=ROOT, env=env, start_new_session=True,
+                                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                ran += 1
+                continue
+            r = subprocess.run(shlex.split(cmd), cwd=ROOT, capture_output=True, text=True, env=env, timeout=900)
+            assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-3000:]}"
+            ran += 1
+    return ran

@@ -1,0 +1,22 @@
+"""The README's Tuning section, run exactly as printed (beside test_readme.py): the shipped
+tuning of both laws for the laboratory rig, with its verification."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from readme_snippets import ROOT, run, snippets
+
+
+def test_the_readme_tuning_runs_as_printed(fmu_dir: Path) -> None:
+    tune = ROOT / "target" / "demo-tune"
+    shutil.rmtree(tune, ignore_errors=True)
+    assert run(snippets(("Tuning",))) >= 1
+    import pyarrow.parquet as pq
+
+    laws = pq.read_table(tune / "trials.parquet").column("law").to_pylist()
+    assert laws.count("srasmc") == 960 and laws.count("smc") == 480
+    md = (tune / "tune.md").read_text()
+    assert "### Verification" in md and "| SRASMC | " in md and "| SMC | " in md and (tune / "tuned.toml").is_file()
+    assert "## What bounds it" in md and (tune / "bandwidth.png").is_file()
