@@ -6,6 +6,7 @@
 pub mod floor;
 pub mod fmu;
 pub mod scenario;
+pub mod spectrum;
 pub mod study;
 
 use fmu::Fmu;

@@ -6,6 +6,7 @@
 //! test holds the two engines to each other.
 
 use crate::scenario::RunSpec;
+use crate::spectrum::{HF_CUTOFF_HZ, hf_rms};
 use crate::{MEASURED, Pair, SENSORS, grid, start};
 
 /// Beyond this angle (rad) the beam has spun around: the run is stopped as diverged, as the
@@ -13,7 +14,7 @@ use crate::{MEASURED, Pair, SENSORS, grid, start};
 pub const BOUND_ANGLE: f64 = 10.0;
 
 /// The metric columns, in the order of [`Outcome::metrics`].
-pub const METRICS: [&str; 18] = [
+pub const METRICS: [&str; 21] = [
     "max_error_pct",
     "max_error_theta_pct",
     "max_error_psi_pct",
@@ -29,6 +30,9 @@ pub const METRICS: [&str; 18] = [
     "peak_voltage_V",
     "peak_Vp_V",
     "peak_Vy_V",
+    "hf_rms_V",
+    "hf_rms_Vp_V",
+    "hf_rms_Vy_V",
     "saturated_fraction",
     "refused_updates",
     "bounded",
@@ -106,9 +110,20 @@ struct Channel {
     peak: f64,
     tv: f64,
     last_u: Option<f64>,
+    /// Every output, for its spectrum at the end (80 kB for a 10-s run at 1 ms), if asked.
+    keep_u: bool,
+    u: Vec<f64>,
 }
 
 impl Channel {
+    fn new(keep_u: bool, n: usize) -> Self {
+        Self {
+            keep_u,
+            u: Vec::with_capacity(n),
+            ..Self::default()
+        }
+    }
+
     fn push(&mut self, k: usize, after: bool, x: f64, xd: f64, target: f64, u: f64) {
         let e = x - xd;
         if after {
@@ -124,6 +139,9 @@ impl Channel {
             self.tv += (u - prev).abs();
         }
         self.last_u = Some(u);
+        if self.keep_u {
+            self.u.push(u);
+        }
     }
 
     /// (max error %, RMS error %, settling time s) as the report defines them.
@@ -159,9 +177,10 @@ fn worst(a: f64, b: f64) -> f64 {
 }
 
 /// One closed-loop run of `spec` through the pair: the coupling of `simulate`, with only the
-/// signals the metrics need read back, stopped as soon as it diverges.
-pub fn run(pair: &Pair, spec: &RunSpec) -> Outcome {
-    match run_inner(pair, spec) {
+/// signals the metrics need read back, stopped as soon as it diverges; with `hf`, the voltages' RMS
+/// above 10 Hz too.
+pub fn run(pair: &Pair, spec: &RunSpec, hf: bool) -> Outcome {
+    match run_inner(pair, spec, hf) {
         Ok(o) => o,
         Err(e) => Outcome {
             status: Status::Error(e),
@@ -170,7 +189,7 @@ pub fn run(pair: &Pair, spec: &RunSpec) -> Outcome {
     }
 }
 
-fn run_inner(pair: &Pair, spec: &RunSpec) -> Result<Outcome, String> {
+fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
     let t = grid(spec.stop_time, spec.step);
     let (mut plant, mut ctrl) = start(pair, spec)?;
     let y_vr = pair.plant.vrs(&[
@@ -208,7 +227,9 @@ fn run_inner(pair: &Pair, spec: &RunSpec) -> Result<Outcome, String> {
     let mut y = [0.0; 8];
     let mut out = [0.0; 4];
     let mut sat = [0i32; 1];
-    let mut ch = [Channel::default(), Channel::default()];
+    // The RMS above 10 Hz costs about 15 % of a run (its transforms): only on request.
+    let keep = if hf { t.len() } else { 0 };
+    let mut ch = [Channel::new(hf, keep), Channel::new(hf, keep)];
     let mut saturated = 0usize;
     let mut status = Status::Ok;
     for (k, &tk) in t.iter().enumerate() {
@@ -246,6 +267,14 @@ fn run_inner(pair: &Pair, spec: &RunSpec) -> Result<Outcome, String> {
         let [a, b] = &ch;
         let ea = a.errors(reference.target[0], reference.settles(0), &t, reference.t0);
         let eb = b.errors(reference.target[1], reference.settles(1), &t, reference.t0);
+        let (ha, hb) = if hf {
+            (
+                hf_rms(&t, &a.u, HF_CUTOFF_HZ),
+                hf_rms(&t, &b.u, HF_CUTOFF_HZ),
+            )
+        } else {
+            (f64::NAN, f64::NAN)
+        };
         m = [
             worst(ea[0], eb[0]),
             ea[0],
@@ -262,6 +291,9 @@ fn run_inner(pair: &Pair, spec: &RunSpec) -> Result<Outcome, String> {
             a.peak.max(b.peak),
             a.peak,
             b.peak,
+            worst(ha, hb),
+            ha,
+            hb,
             saturated as f64 / t.len().max(1) as f64,
             f64::from(refused[0]),
             1.0,

@@ -107,8 +107,14 @@ impl Engine {
     }
 
     /// Run every run of `runs` (a list of dicts) and return one `(status, message, metrics)`
-    /// per run, `metrics` in the order of `METRICS`. Malformed runs raise before any runs.
-    fn run_chunk(&self, runs: &Bound<'_, PyAny>) -> PyResult<Vec<(String, String, Vec<f64>)>> {
+    /// per run, `metrics` in the order of `METRICS`; the RMS above 10 Hz only with `hf` (NaN
+    /// otherwise: it costs about 15 % of a run). Malformed runs raise before any runs.
+    #[pyo3(signature = (runs, hf = false))]
+    fn run_chunk(
+        &self,
+        runs: &Bound<'_, PyAny>,
+        hf: bool,
+    ) -> PyResult<Vec<(String, String, Vec<f64>)>> {
         let specs: Vec<RunSpec> = runs
             .try_iter()?
             .map(|r| spec(&r?))
@@ -116,7 +122,7 @@ impl Engine {
         Ok(specs
             .iter()
             .map(|s| {
-                let o = study::run(&self.pair, s);
+                let o = study::run(&self.pair, s, hf);
                 (
                     o.status.label().to_owned(),
                     o.status.message().to_owned(),

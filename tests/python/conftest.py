@@ -15,6 +15,23 @@ ROOT = Path(__file__).resolve().parents[2]
 # The heli2dof package is installed into .venv (editable) by `cargo xtask setup`.
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "long(seconds): a test file that takes about this long on 2 cores; the suite "
+                                       "starts the longest files first")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Longest files first. `cargo xtask test` hands files to its workers in this order
+    (`--dist loadfile --no-loadscope-reorder`), so the files that take minutes start at once on
+    different workers; by xdist's own order (most tests first) they would start last, one worker
+    running them alone at the end."""
+    def seconds(item: pytest.Item) -> float:
+        m = item.get_closest_marker("long")
+        return float(m.args[0]) if m is not None and m.args else 0.0
+
+    items.sort(key=lambda item: -seconds(item))  # stable: a file's tests keep their order
+
+
 @pytest.fixture(scope="session")
 def fmu_dir() -> Path:
     d = Path(os.environ.get("HELI2DOF_FMU_DIR", ROOT / "target" / "fmu"))

@@ -8,7 +8,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from readme_snippets import APART, PIECES, ROOT, RUNNABLE, run, snippets
+
+# About 280 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(280)
 
 
 def test_the_readme_has_the_snippets_these_tests_run() -> None:

@@ -7,7 +7,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from readme_snippets import ROOT, run, snippets
+
+# About 60 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(60)
 
 
 def test_the_readme_studies_run_as_printed(fmu_dir: Path) -> None:

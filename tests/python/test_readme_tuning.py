@@ -6,7 +6,12 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 from readme_snippets import ROOT, run, snippets
+
+# About 350 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(350)
 
 
 def test_the_readme_tuning_runs_as_printed(fmu_dir: Path) -> None:

@@ -18,6 +18,9 @@ from fmi2_abi import ERROR, OK, Fmu, Instance
 
 from heli2dof.output import read_csv
 
+# About 150 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(150)
+
 H = 1e-3
 DATA = Path(__file__).parent / "data"
 

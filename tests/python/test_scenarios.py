@@ -12,6 +12,9 @@ import pytest
 from conftest import run_scenarios
 from heli2dof.metrics import total_variation, worst
 
+# About 180 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(180)
+
 SCEN = ("S1", "S2", "S3", "S4")
 LAWS = ("srasmc", "smc")
 REQUIRED = ["time", "theta", "psi", "theta_d", "psi_d", "Vp", "Vy", "s_theta", "s_psi"]

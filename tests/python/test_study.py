@@ -26,6 +26,9 @@ from heli2dof.study.execute import FmuShipment, Plan, connect, execute, fmu_hash
 from heli2dof.study.spec import load_spec
 from heli2dof.validate import Catalogue
 
+# About 240 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(240)
+
 ROOT = Path(__file__).resolve().parents[2]
 VENV_BIN = Path(sys.executable).parent
 # Short runs keep the suite quick; the metrics are judged after the 1-s move as in the report.
@@ -241,19 +244,29 @@ def engine_runs() -> list[dict[str, Any]]:
 
 def test_native_and_fmpy_engines_agree_on_the_same_runs(fmu_dir: Path) -> None:
     runs = engine_runs()
-    nat = open_engine("native", fmu_dir).run_chunk(runs)
+    native = open_engine("native", fmu_dir)
+    nat = native.run_chunk(runs, hf=True)
     fm = open_engine("fmpy", fmu_dir)
     try:
-        py = fm.run_chunk(runs)
+        py = fm.run_chunk(runs, hf=True)
     finally:
         fm.close()  # type: ignore[attr-defined]
+    # Without hf the RMS above 10 Hz is not computed (NaN) and nothing else changes.
+    hf = np.array([c.startswith("hf_rms") for c in METRIC_COLUMNS])
+    for (sa, _, va), (sb, _, vb) in zip(nat, native.run_chunk(runs)):
+        assert sa == sb and np.all(np.isnan(np.array(vb)[hf]))
+        assert np.array_equal(np.array(va)[~hf], np.array(vb)[~hf], equal_nan=True)
+    assert np.all(np.isfinite(np.array(nat[0][2])[hf]))
     assert [r[0] for r in nat] == [r[0] for r in py] == ["ok", "ok", "diverged", "error", "ok", "ok"]
     for (sa, ma, va), (sb, mb, vb) in zip(nat, py):
         a, b = np.array(va), np.array(vb)
         assert np.array_equal(np.isnan(a), np.isnan(b))
         # The same FMU calls in the same order: the states are bit-identical, and the metrics
-        # differ only by summation order (RMS, total variation).
-        np.testing.assert_allclose(a, b, rtol=1e-11, atol=0)
+        # differ only by summation order (RMS, total variation); the RMS above 10 Hz by the
+        # transforms' rounding too (rustfft against scipy's), which is absolute: a smooth run's
+        # is tiny.
+        np.testing.assert_allclose(a[~hf], b[~hf], rtol=1e-11, atol=0)
+        np.testing.assert_allclose(a[hf], b[hf], rtol=1e-9, atol=1e-12)
         if sa == "ok":
             assert ma == mb == ""
         else:
@@ -274,7 +287,7 @@ def test_native_metrics_are_the_reports_metrics(results: Path, fmu_dir: Path) ->
 
     specs = [s for s in scenario_runs(load([DEFAULT_SCENARIOS]), None, None, False)]
     rows = eng.run_chunk([{"law": s.law, "step": s.step, "stop_time": s.stop_time, "plant": s.plant,
-                           "plant_scale": s.plant_scale, "controller": s.controller} for s in specs])
+                           "plant_scale": s.plant_scale, "controller": s.controller} for s in specs], hf=True)
     assert len(specs) == 8
     for s, (status, _, vals) in zip(specs, rows):
         m = dict(zip(METRIC_COLUMNS, vals))
@@ -285,7 +298,18 @@ def test_native_metrics_are_the_reports_metrics(results: Path, fmu_dir: Path) ->
             assert m[f"peak_{'Vp' if ch == 'theta' else 'Vy'}_V"] == r[ch]["peak_abs_voltage_V"]
             assert m[f"rms_error_{ch}_pct"] == pytest.approx(r[ch]["rms_error_after_move_pct"], rel=1e-12)
             assert m[f"settling_time_{ch}_s"] == pytest.approx(r[ch]["settling_time_2pct_s"] or np.nan, nan_ok=True)
+            hf = m[f"hf_rms_{'Vp' if ch == 'theta' else 'Vy'}_V"]
+            assert hf > 0 and hf == pytest.approx(r[ch]["hf_rms_V"], rel=1e-9, abs=1e-12)
         assert m["saturated_fraction"] == r["saturated_fraction"]
+
+
+def test_the_rms_above_10_hz_is_recorded_on_request_only(tmp_path: Path, fmu_dir: Path) -> None:
+    cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
+    default = load_spec(write_spec(tmp_path, GRID, name="a.toml"), cat, DEFAULT_SCENARIOS)
+    assert not default.wants_hf and not any(c.startswith("hf_rms") for c in default.columns)
+    asked = load_spec(write_spec(tmp_path, 'metrics = ["max_error", "hf_rms"]\n' + GRID, name="b.toml"), cat,
+                      DEFAULT_SCENARIOS)
+    assert asked.wants_hf and {"hf_rms_V", "hf_rms_Vp_V", "hf_rms_Vy_V"} <= set(asked.columns)
 
 
 # -- the embedded default ---------------------------------------------------------------------

@@ -17,6 +17,9 @@ import numpy as np
 import pytest
 from heli2dof.tune.cli import main as tune_main
 
+# About 200 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(200)
+
 ROOT = Path(__file__).resolve().parents[2]
 
 SMALL = """
@@ -95,6 +98,7 @@ BAD = [
      "none of the tuned parameters acts on SMC"),
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[verify]\nstudies = ['sobol']", "verify.studies = 'sobol': unknown"),
     ("", "parameter: a tuning needs at least one [[parameter]]"),
+    (f"{K_ONLY}\n[objectives]\nchoose = 'best'", "objectives.choose = 'best': unknown; allowed: knee, accurate"),
 ]
 
 
@@ -127,6 +131,31 @@ def test_bad_arguments_are_one_line_exit_2(tmp_path: Path, fmu_dir: Path, capsys
     assert "is not an empty folder" in capsys.readouterr().err
     assert tune_main(["no_such_tuning", "--fmu-dir", str(fmu_dir)]) == 2
     assert "not a shipped tuning; shipped: laboratory_rig" in capsys.readouterr().err
+
+
+def test_the_chosen_design_is_the_smoothest_meeting_the_bound_else_the_knee_or_the_most_accurate(
+        tmp_path: Path, fmu_dir: Path) -> None:
+    import dataclasses
+
+    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.tune.results import Row, choose
+    from heli2dof.tune.spec import load_spec
+    from heli2dof.validate import Catalogue
+
+    cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
+    spec = load_spec(small_spec(tmp_path), cat, DEFAULT_SCENARIOS)[0]
+    row = lambda n, e, tv, ok=True: Row("srasmc", n, {}, e, tv, ok, 0, 0.0, 1.0)  # noqa: E731
+    # A front of four (the infeasible trial 9 would be the most accurate and the smoothest).
+    rs = [row(0, 30.0, 100.0), row(1, 10.0, 300.0), row(2, 5.0, 2000.0), row(3, 2.0, 9000.0), row(4, 40.0, 5000.0),
+          row(9, 0.1, 1.0, ok=False)]
+    assert spec.choose == "knee" and spec.bound == 0.4
+    assert choose(spec, rs)[0].number == 1 and "knee" in choose(spec, rs)[1]
+    assert choose(dataclasses.replace(spec, choose="accurate"), rs)[0].number == 3
+    # With the bound met by two designs, the smoother of them, whatever choose's default says of knees.
+    met = dataclasses.replace(spec, bound=6.0)
+    assert choose(met, rs)[0].number == 2 and "meets the 6 % bound" in choose(met, rs)[1]
+    assert choose(dataclasses.replace(met, choose="accurate"), rs)[0].number == 3
+    assert choose(spec, [row(9, 0.1, 1.0, ok=False)]) == (None, "no feasible trial")
 
 
 def trials_of(out: Path) -> list[dict]:
@@ -201,6 +230,8 @@ def tuned(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
     tmp = tmp_path_factory.mktemp("tuned")
     out = tmp / "out"
     spec = small_spec(tmp, trials="{ srasmc = 16, smc = 8 }", verify=True, law='laws = ["srasmc", "smc"]')
+    # Smoothness as the voltages' RMS above 10 Hz (the report's measure) rather than the total variation.
+    spec.write_text(spec.read_text() + '\n[objectives]\nsmoothness = "hf_rms"\n')
     r = run_tune(str(spec), "--out", str(out), "--fmu-dir", str(fmu_dir))
     assert r.returncode == 0, r.stderr
     return out
@@ -212,6 +243,7 @@ def test_the_results_say_what_was_chosen_and_why(tuned: Path) -> None:
     assert "| SRASMC | " in md and "| SMC | " in md and "## SRASMC" in md and "## SMC" in md
     rows = trials_of(tuned)
     assert len(rows) == 24 and [r["law"] for r in rows] == ["srasmc"] * 16 + ["smc"] * 8
+    assert all(r["smoothness_hf_rms_V"] > 0 for r in rows if r["feasible"]) and "worst hf rms" in md
     # SMC has no adaptation: the projection dimension is SRASMC's alone.
     assert all(r["projection"] is None for r in rows if r["law"] == "smc")
     assert all(r["projection"] is not None and r["K"] is not None for r in rows if r["law"] == "srasmc")

@@ -21,6 +21,9 @@ from heli2dof.config import load, runs
 from heli2dof.host import Fmu, Host, closed_loop_script, real, rows, unreal
 from heli2dof.scenarios import DEFAULT_SCENARIOS
 
+# About 120 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(120)
+
 IDS = ("Heli2DofPlant", "Heli2DofController")
 # Windows system DLLs: present on every Windows, nothing to ship beside the FMU.
 SYSTEM_DLLS = {"advapi32.dll", "bcrypt.dll", "kernel32.dll", "msvcrt.dll", "userenv.dll", "ws2_32.dll", "ntdll.dll"}

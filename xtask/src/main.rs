@@ -428,7 +428,37 @@ fn ensure_native_extension() -> Res {
     std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()).into())
 }
 
+/// Held while one xtask sets up or builds: two xtask commands at once (two terminals, or the
+/// suite's README tests side by side) would otherwise build the wheel, install it and package the
+/// FMUs into the same files at the same time. Released when the returned file is dropped.
+fn build_lock(what: &str) -> Res<std::fs::File> {
+    let path = root().join("target/xtask-build.lock");
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            eprintln!(
+                "xtask: {what}: waiting for another cargo xtask to finish its set-up or build"
+            );
+            f.lock().map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(format!("{}: {e}", path.display()).into());
+        }
+    }
+    Ok(f)
+}
+
 fn setup(with_test_tools: bool) -> Res {
+    let _lock = build_lock("set-up")?;
     if with_test_tools {
         ensure_debian_packages(&DEBIAN_FOR_TESTS)?;
     }
@@ -596,6 +626,7 @@ fn chosen_platforms(asked: Option<&[Platform]>, required: bool) -> Res<Vec<Platf
 }
 
 fn fmus_for(platforms: &[Platform]) -> Res {
+    let _lock = build_lock("build and package the FMUs")?;
     let mut built = Vec::new();
     for p in platforms {
         match p {
@@ -729,6 +760,7 @@ fn test(pytest_args: &[String]) -> Res {
         st.run("pytest (tests/python)", || {
             // One pytest worker per core (pytest-xdist), a test file per worker at a time: the
             // files share nothing but the `results` job, which the first worker runs for both.
+            // Files go out in collection order, which conftest.py makes longest first.
             let mut py = python(&[
                 "-m",
                 "pytest",
@@ -739,6 +771,7 @@ fn test(pytest_args: &[String]) -> Res {
                 "auto",
                 "--dist",
                 "loadfile",
+                "--no-loadscope-reorder",
                 "--durations",
                 "15",
             ]);

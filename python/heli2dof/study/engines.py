@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..cosim import CONTROLLER_ID, MEASURED, PLANT_ID, SENSORS, time_grid
-from ..metrics import BOUND_ANGLE, settling_time
+from ..metrics import BOUND_ANGLE, hf_rms, settling_time
 
 ENGINES = ("native", "fmpy")
 METRIC_COLUMNS = (
@@ -25,6 +25,7 @@ METRIC_COLUMNS = (
     "settling_time_s", "settling_time_theta_s", "settling_time_psi_s",
     "total_variation_V", "total_variation_Vp_V", "total_variation_Vy_V",
     "peak_voltage_V", "peak_Vp_V", "peak_Vy_V",
+    "hf_rms_V", "hf_rms_Vp_V", "hf_rms_Vy_V",
     "saturated_fraction", "refused_updates", "bounded",
 )
 Row = tuple[str, str, list[float]]
@@ -32,7 +33,7 @@ MINIMUM_JERK, STEP = 1, 2
 
 
 class Engine(Protocol):
-    def run_chunk(self, runs: list[dict[str, Any]]) -> list[Row]: ...
+    def run_chunk(self, runs: list[dict[str, Any]], hf: bool = False) -> list[Row]: ...
 
 
 def native_engine(plant: Path, controller: Path) -> Engine:
@@ -49,9 +50,10 @@ def _worst(a: float, b: float) -> float:
 
 
 def metrics(t: np.ndarray, x: np.ndarray, xd: np.ndarray, u: np.ndarray, saturated: np.ndarray,
-            refused: int, ref: dict[str, float]) -> list[float]:
+            refused: int, ref: dict[str, float], hf: bool = False) -> list[float]:
     """The study's metrics of a bounded run, as the report's `metrics.run_metrics` defines them;
-    `x`, `xd`, `u` are (points, 2): theta/psi, their references, Vp/Vy."""
+    `x`, `xd`, `u` are (points, 2): theta/psi, their references, Vp/Vy. The RMS above 10 Hz
+    only with `hf` (NaN otherwise), as the native engine."""
     kind, t0, dur = int(ref["reference"]), ref["ref_start"], ref["ref_duration"]
     after_t = t0 + max(dur, 1.0) if kind == STEP else t0 + dur if kind == MINIMUM_JERK else t0
     after = t >= after_t
@@ -66,10 +68,12 @@ def metrics(t: np.ndarray, x: np.ndarray, xd: np.ndarray, u: np.ndarray, saturat
             st = float("nan") if s is None else s
         else:
             st = float("nan")
-        per.append([mx, rms, st, float(np.sum(np.abs(np.diff(u[:, i])))), float(np.max(np.abs(u[:, i])))])
+        h = hf_rms(t, u[:, i]) if hf else None
+        per.append([mx, rms, st, float(np.sum(np.abs(np.diff(u[:, i])))), float(np.max(np.abs(u[:, i]))),
+                    float("nan") if h is None else h])
     a, b = per
     return [_worst(a[0], b[0]), a[0], b[0], _worst(a[1], b[1]), a[1], b[1], _worst(a[2], b[2]), a[2], b[2],
-            a[3] + b[3], a[3], b[3], max(a[4], b[4]), a[4], b[4],
+            a[3] + b[3], a[3], b[3], max(a[4], b[4]), a[4], b[4], _worst(a[5], b[5]), a[5], b[5],
             float(np.mean(saturated)), float(refused), 1.0]
 
 
@@ -99,19 +103,19 @@ class FmpyEngine:
         self.close()
         self._open()
 
-    def run_chunk(self, runs: list[dict[str, Any]]) -> list[Row]:
+    def run_chunk(self, runs: list[dict[str, Any]], hf: bool = False) -> list[Row]:
         from ..fmu import FmuError
 
         out: list[Row] = []
         for run in runs:
             try:
-                out.append(self._run(run))
+                out.append(self._run(run, hf))
             except FmuError as e:
                 out.append(("error", str(e), [float("nan")] * len(METRIC_COLUMNS)))
                 self._restart()
         return out
 
-    def _run(self, run: dict[str, Any]) -> Row:
+    def _run(self, run: dict[str, Any], hf: bool) -> Row:
         plant, ctrl = self.plant, self.ctrl
         if not self.fresh:
             plant.call("fmi2Reset", plant.raw.reset)
@@ -159,7 +163,7 @@ class FmpyEngine:
                 ctrl.do_step(tk, h)
                 plant.do_step(tk, h)
         refused = int(ctrl.get_integer(ctrl.vrs(["refused_updates"]))[0])
-        return "ok", "", metrics(t, x, rec[:, 2:], rec[:, :2], sat, refused, ref)
+        return "ok", "", metrics(t, x, rec[:, 2:], rec[:, :2], sat, refused, ref, hf)
 
 
 def open_engine(kind: str, fmu_dir: Path) -> Engine:

@@ -102,12 +102,14 @@ class FmuShipment(WorkerPlugin):
         return self.engines[kind]
 
 
-def chunk_task(plugin_name: str, engine: str, runs: list[dict[str, Any]]) -> list[tuple[str, str, list[float]]]:
-    """What a worker runs: one chunk through the worker's cached engine."""
+def chunk_task(plugin_name: str, engine: str, runs: list[dict[str, Any]], hf: bool = False
+               ) -> list[tuple[str, str, list[float]]]:
+    """What a worker runs: one chunk through the worker's cached engine (with `hf`, the
+    voltages' RMS above 10 Hz too)."""
     from distributed import get_worker
 
     plugin: FmuShipment = get_worker().plugins[plugin_name]  # type: ignore[assignment]
-    return plugin.engine(engine).run_chunk(runs)
+    return plugin.engine(engine).run_chunk(runs, hf)
 
 
 @dataclass(frozen=True)
@@ -351,8 +353,8 @@ def execute(plan: Plan, out: Path, todo: list[int], cluster: Cluster, fmus: dict
     try:
         for i in todo:
             runs = [plan.run_dict(r) for r in plan.chunk_runs(i)]
-            f = cluster.client.submit(chunk_task, ship.name, plan.engine, runs, key=f"heli2dof-{plan.key}-{i}",
-                                      retries=2, pure=False)
+            f = cluster.client.submit(chunk_task, ship.name, plan.engine, runs, plan.spec.wants_hf,
+                                      key=f"heli2dof-{plan.key}-{i}", retries=2, pure=False)
             futures[f.key] = (i, f)
         for f in as_completed([f for _, f in futures.values()]):
             i, _ = futures[f.key]

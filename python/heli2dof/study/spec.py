@@ -31,12 +31,13 @@ METRICS: dict[str, tuple[str, ...]] = {
     "settling_time": ("settling_time_s", "settling_time_theta_s", "settling_time_psi_s"),
     "total_variation": ("total_variation_V", "total_variation_Vp_V", "total_variation_Vy_V"),
     "peak_voltage": ("peak_voltage_V", "peak_Vp_V", "peak_Vy_V"),
+    "hf_rms": ("hf_rms_V", "hf_rms_Vp_V", "hf_rms_Vy_V"),
     "time_saturated": ("saturated_fraction",),
     "refused_updates": ("refused_updates",),
     "bounded": ("bounded",),
 }
 # The criterion is judged on the worst channel of one of these.
-CRITERION_METRICS = ("max_error", "rms_error", "settling_time", "total_variation", "peak_voltage")
+CRITERION_METRICS = ("max_error", "rms_error", "settling_time", "total_variation", "peak_voltage", "hf_rms")
 TOP_KEYS = ("title", "scenario", "variant", "scenario_file", "laws", "seed", "chunk_size", "metrics",
             "design", "criterion", "quantity", "mark", "sensitivity")
 DESIGN_KEYS = ("kind", "n", "levels", "radii")
@@ -124,6 +125,11 @@ class Spec:
             if m not in names:
                 names.insert(0, m)
         return tuple(c for m in names for c in METRICS[m])
+
+    @property
+    def wants_hf(self) -> bool:
+        """Whether a column written is the RMS above 10 Hz, which the engines compute on request."""
+        return any(c.startswith("hf_rms") for c in self.columns)
 
     @property
     def criterion_column(self) -> str:
@@ -275,7 +281,8 @@ def load_spec(path: Path, cat: Catalogue, builtin: Path) -> Spec:
     seed = _count("seed", d.get("seed", 0), 0)
     chunk = d.get("chunk_size")
     chunk = None if chunk is None else _count("chunk_size", chunk, 1)
-    metrics = d.get("metrics", list(METRICS))
+    # By default every metric but the RMS above 10 Hz, which costs about 15 % of a run.
+    metrics = d.get("metrics", [m for m in METRICS if m != "hf_rms"])
     if not isinstance(metrics, list) or not metrics:
         raise UsageError(f"metrics = {metrics!r}: expected a non-empty list from {', '.join(METRICS)}")
     for m in metrics:

@@ -102,8 +102,8 @@ def sweep(spec: TuneSpec, values: dict[str, Any], cluster: Cluster, ship: FmuShi
         last = now
         for f in FACTORS:
             runs = [_override(r, plant, controller, f, gains) for r in base]
-            fut = cluster.client.submit(chunk_task, ship.name, "native", runs, key=f"heli2dof-bounds-{key}-{name}-{f:g}",
-                                        retries=2, pure=False)
+            fut = cluster.client.submit(chunk_task, ship.name, "native", runs, spec.smoothness == "hf_rms",
+                                        key=f"heli2dof-bounds-{key}-{name}-{f:g}", retries=2, pure=False)
             jobs.append((name, f, fut))
     out = []
     try:

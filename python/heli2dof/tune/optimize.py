@@ -155,7 +155,7 @@ def evaluate(cluster: Cluster, ship: FmuShipment, spec: TuneSpec, key: str, batc
              samples: np.ndarray) -> list[Score]:
     """The candidates' runs on the cluster, one task per candidate; scores in the batch's order."""
     futures = [cluster.client.submit(chunk_task, ship.name, "native", candidate_runs(spec, values, samples),
-                                     key=f"heli2dof-tune-{key}-{number}", retries=2, pure=False)
+                                     spec.smoothness == "hf_rms", key=f"heli2dof-tune-{key}-{number}", retries=2, pure=False)
                for number, values in batch]
     try:
         return [score(spec, f.result()) for f in futures]
@@ -231,4 +231,4 @@ def optimize(spec: TuneSpec, study: Any, cluster: Cluster, fmus: dict[str, bytes
 def reference_score(spec: TuneSpec, engine: Any) -> Score:
     """The base runs' own settings (the paper's gains on the preset), judged like a candidate."""
     values = {p.name: p.paper for p in spec.params}
-    return score(spec, engine.run_chunk(candidate_runs(spec, values, plant_samples(spec))))
+    return score(spec, engine.run_chunk(candidate_runs(spec, values, plant_samples(spec)), spec.smoothness == "hf_rms"))

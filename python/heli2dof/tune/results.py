@@ -96,10 +96,13 @@ def pareto(rs: list[Row]) -> list[Row]:
 
 def choose(spec: TuneSpec, rs: list[Row]) -> tuple[Row | None, str]:
     """The smoothest feasible design that meets the bound; if none does, the front's knee (the
-    point farthest below the line between its ends, in log-log), and why."""
+    point farthest below the line between its ends, in log-log); or, with `choose = "accurate"`,
+    the most accurate feasible design; and why."""
     front = pareto(rs)
     if not front:
         return None, "no feasible trial"
+    if spec.choose == "accurate":
+        return front[0], "the most accurate feasible design (choose = \"accurate\")"
     meeting = [r for r in front if r.tracking <= spec.bound]
     if meeting:
         r = min(meeting, key=lambda r: (r.smoothness, r.number))

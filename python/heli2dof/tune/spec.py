@@ -25,12 +25,15 @@ TOP_KEYS = ("title", "law", "laws", "scenarios", "variant", "scenario_file", "se
             "objectives", "constraints", "optimizer", "verify")
 UNCERTAINTY_KEYS = ("n", "radius", "parameters")
 PARAMETER_KEYS = ("name", "parameter", "parameters", "range", "scale", "choices")
-OBJECTIVE_KEYS = ("tracking", "smoothness", "bound")
+OBJECTIVE_KEYS = ("tracking", "smoothness", "bound", "choose")
+# Which design tuned.toml takes: the smoothest that meets the bound, else the knee of the front;
+# or the most accurate feasible one.
+CHOICES = ("knee", "accurate")
 CONSTRAINT_KEYS = ("bounded", "max_time_saturated", "max_peak_voltage")
 OPTIMIZER_KEYS = ("sampler", "trials", "batch", "population")
 VERIFY_KEYS = ("scenarios", "studies", "monte_carlo_samples")
 TRACKING = {"max_error": "max_error_pct", "rms_error": "rms_error_pct"}
-SMOOTHNESS = {"total_variation": "total_variation_V", "peak_voltage": "peak_voltage_V"}
+SMOOTHNESS = {"total_variation": "total_variation_V", "peak_voltage": "peak_voltage_V", "hf_rms": "hf_rms_V"}
 SAMPLERS = ("nsga2", "tpe")
 SCALES = ("linear", "log")
 STUDIES = ("robustness_map", "monte_carlo")
@@ -79,6 +82,7 @@ class TuneSpec:
     tracking: str
     smoothness: str
     bound: float
+    choose: str
     bounded: bool
     max_time_saturated: float
     max_peak_voltage: float
@@ -304,6 +308,7 @@ def _load_law(path: Path, d: dict[str, Any], cat: Catalogue, builtin: Path, law:
     tracking = _choice("objectives.tracking", obj.get("tracking", "max_error"), TRACKING)
     smooth = _choice("objectives.smoothness", obj.get("smoothness", "total_variation"), SMOOTHNESS)
     bound = _num("objectives.bound", obj.get("bound", 0.4))
+    choose = _choice("objectives.choose", obj.get("choose", "knee"), CHOICES)
     if bound <= 0:
         raise UsageError(f"objectives.bound = {bound!r}: must be > 0 (percent of the move)")
 
@@ -342,6 +347,6 @@ def _load_law(path: Path, d: dict[str, Any], cat: Catalogue, builtin: Path, law:
         raise UsageError("verify.monte_carlo_samples: give it with studies = [\"monte_carlo\", ...]")
     title = d.get("title", path.stem)
     return TuneSpec(path, str(title), law, scen, variant, files, base, seed, n_unc, radius, tuple(up), params,
-                    tracking, smooth, bound, bounded, max_sat, max_peak, sampler, trials, batch, population, vs,
+                    tracking, smooth, bound, choose, bounded, max_sat, max_peak, sampler, trials, batch, population, vs,
                     tuple(studies), mc_n, d, laws,
                     tuple((n, float(base[0].controller.get(n, cat.variable(n, "controller", n).start))) for n in LOOP_GAINS))
