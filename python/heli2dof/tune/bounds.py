@@ -174,8 +174,9 @@ def first_diverging(points: list[Point], condition: str) -> float | None:
 def summary(spec: TuneSpec, values: dict[str, Any], points: list[Point]) -> list[str]:
     """The measured account, as Markdown lines: per condition the least error and where the
     bound is met, then the phase the rig's lag sources cost at the bandwidth the bound needs."""
-    lines = ["| runs (each row takes one more group of rig effects out) | least worst error (at f) | "
-             "the bound met from f (bandwidth) | runs diverge from f |", "|---|---|---|---|"]
+    lines = ["| runs (down to the paper's plant, each row takes one more group of rig effects out; the last row "
+             "keeps the lag alone) | least worst error (at f) | the bound met from f (bandwidth) | runs diverge from f |",
+             "|---|---|---|---|"]
     need_at = None
     for name, what, _p, _c in CONDITIONS:
         if not any(p.condition == name for p in points):
