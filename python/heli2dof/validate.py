@@ -221,6 +221,20 @@ def spec_count(where: str, v: Any, least: int) -> int:
     return v
 
 
+def read_spec(path: Path, what: str) -> dict[str, Any]:
+    """A spec file's TOML (`what`: "study spec", "tuning spec"): a missing or malformed file is
+    one UsageError line."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise UsageError(f"{what} {str(path)!r}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"{what} {path}: not valid TOML: {e}") from None
+
+
 def spec_table(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
     """A TOML table whose keys are all among `allowed` (the nearest one named for a misspelling)."""
     if not isinstance(table, dict):

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import LAWS, RunSpec, load, runs
-from ..validate import Catalogue, UsageError, check_data, check_run, nearest
+from ..validate import Catalogue, UsageError, check_data, check_run, nearest, read_spec
 from ..validate import spec_count as _count
 from ..validate import spec_number as _num
 from ..validate import spec_table as _keys
@@ -266,13 +266,7 @@ def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue)
 
 def load_spec(path: Path, cat: Catalogue, builtin: Path) -> Spec:
     """Read and check a spec; `builtin` is our scenarios.toml, layered under `scenario_file`."""
-    try:
-        with open(path, "rb") as f:
-            d = tomllib.load(f)
-    except FileNotFoundError:
-        raise UsageError(f"study spec {str(path)!r}: no such file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"study spec {path}: not valid TOML: {e}") from None
+    d = read_spec(path, "study spec")
     _keys("spec", d, TOP_KEYS)
     base = _base_run(path, d, builtin, cat)
     laws = d.get("laws", list(LAWS))

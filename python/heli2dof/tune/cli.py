@@ -19,6 +19,7 @@ import os
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +103,67 @@ def _reporter(spec: Any, study: Any, t0: float, quiet: bool) -> Any:
     return report
 
 
+@dataclass
+class LawResult:
+    study: Any
+    reference: Any  # the paper's gains' Score
+    rows: list[Any]
+    info: dict[str, Any]
+    chosen: tuple[Any, str] | None
+
+
+def _tune_law(s: Any, out: Path, cluster: Any, ship: Any, fmus: dict[str, bytes], resume: bool, quiet: bool,
+              t0: float) -> LawResult:
+    """One law's search, from its journal study to its chosen design."""
+    from .optimize import counts, evaluate, open_study, optimize
+    from .results import choose, rows
+    from .trials import plant_samples
+
+    study = open_study(s, out, create=not resume)
+    n_plants = len(plant_samples(s))
+    stage(t0, f"{s.title}: {s.law.upper()}, {len(s.params)} parameters, {s.trials} trials in batches of "
+          f"{s.batch} ({s.sampler}, seed {s.seed}), {len(s.base) * n_plants} runs per trial ({len(s.base)} scenarios x "
+          f"{n_plants} plants), on a {cluster.describe}")
+    if resume:
+        told, pending = counts(study)
+        stage(t0, f"resuming {s.law.upper()}: {told} trials told, {len(pending)} asked but not told "
+                  f"(evaluated first), {max(s.trials - told - len(pending), 0)} to ask")
+    key = s.sha256[:16]
+    ref = evaluate(cluster, ship, s, key, [(-1, {p.name: p.paper for p in s.params})], plant_samples(s))[0]
+    stage(t0, f"{s.law.upper()}, the base runs' own settings: worst error {ref.worst_error:.4g} %, worst "
+          f"{s.smoothness.replace('_', ' ')} {ref.worst_smoothness:.4g}"
+          + (f", {ref.diverged} runs diverged" if ref.diverged else ""))
+    ran, seconds = optimize(s, study, cluster, fmus, key, not quiet, _reporter(s, study, t0, quiet))
+    rs = rows(s, study)
+    stage(t0, f"{s.law.upper()}: {ran} trials run ({seconds:.1f} s, {seconds / max(ran, 1) * 1e3:.0f} ms per "
+          f"trial on {cluster.workers} workers); {len(rs)} told in all")
+    pick, why = choose(s, rs)
+    return LawResult(study, ref, rs, {"ran": ran, "seconds": seconds, "told": len(rs)},
+                     None if pick is None else (pick, why))
+
+
+def _what_bounds(specs: tuple[Any, ...], rows_by: dict[str, list[Any]], out: Path, cluster: Any, ship: Any,
+                 t0: float) -> tuple[dict[str, list[str]], bool]:
+    """For each law whose most accurate design misses the bound, the bandwidth sweep on the
+    cluster (bounds.json, bandwidth.png); returns tune.md's lines per law and whether it drew."""
+    from . import bounds as bounds_mod
+    from .report import best_of
+
+    sweeps, lines = {}, {}
+    for s in specs:
+        best = best_of(rows_by[s.law])
+        if best is not None and best.tracking > s.bound:
+            stage(t0, f"verification: what bounds {s.law.upper()}: c and K of its most accurate design "
+                      f"(trial {best.number}) scaled by {len(bounds_mod.FACTORS)} factors, {len(bounds_mod.CONDITIONS)} ways")
+            points = bounds_mod.sweep(s, best.values, cluster, ship, s.sha256[:16])
+            sweeps[s.law] = (best.values, points)
+            lines[s.law] = bounds_mod.summary(s, best.values, points)
+    if sweeps:
+        bounds_mod.write_points(sweeps, out / "bounds.json")
+        bounds_mod.figure(specs, sweeps, out / "bandwidth.png")
+    return lines, bool(sweeps)
+
+
 def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
     args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
     from ..scenarios import DEFAULT_SCENARIOS
@@ -139,10 +201,8 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from .optimize import evaluate, open_study, optimize
     from .report import write_report
-    from .results import choose, pareto_figure, rows, write_design, write_trials
-    from .trials import plant_samples
+    from .results import pareto_figure, write_design, write_trials
 
     old = signal.signal(signal.SIGTERM, _interrupt)
     rows_by: dict[str, Any] = {}
@@ -158,33 +218,11 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         cluster.client.register_plugin(ship, name=ship.name)
         studies, refs, chosen, info = [], {}, {}, {}
         for s in specs:
-            study = open_study(s, out, create=not args.resume)
-            studies.append(study)
-            n_runs = len(s.base) * len(plant_samples(s))
-            stage(t0, f"{s.title}: {s.law.upper()}, {len(s.params)} parameters, {s.trials} trials in batches of "
-                  f"{s.batch} ({s.sampler}, seed {s.seed}), {n_runs} runs per trial ({len(s.base)} scenarios x "
-                  f"{len(plant_samples(s))} plants), on a {cluster.describe}")
-            if args.resume:
-                from .optimize import counts
-
-                told, pending = counts(study)
-                stage(t0, f"resuming {s.law.upper()}: {told} trials told, {len(pending)} asked but not told "
-                          f"(evaluated first), {max(s.trials - told - len(pending), 0)} to ask")
-            key = s.sha256[:16]
-            refs[s.law] = ref = evaluate(cluster, ship, s, key, [(-1, {p.name: p.paper for p in s.params})],
-                                         plant_samples(s))[0]
-            stage(t0, f"{s.law.upper()}, the base runs' own settings: worst error {ref.worst_error:.4g} %, worst "
-                  f"{s.smoothness.replace('_', ' ')} {ref.worst_smoothness:.4g}"
-                  + (f", {ref.diverged} runs diverged" if ref.diverged else ""))
-            ran, seconds = optimize(s, study, cluster, fmus, key, not args.no_progress,
-                                    _reporter(s, study, t0, args.no_progress))
-            rows_by[s.law] = rs = rows(s, study)
-            stage(t0, f"{s.law.upper()}: {ran} trials run ({seconds:.1f} s, {seconds / max(ran, 1) * 1e3:.0f} ms per "
-                  f"trial on {cluster.workers} workers); {len(rs)} told in all")
-            pick, why = choose(s, rs)
-            if pick is not None:
-                chosen[s.law] = (pick, why)
-            info[s.law] = {"ran": ran, "seconds": seconds, "told": len(rs)}
+            law = _tune_law(s, out, cluster, ship, fmus, args.resume, args.no_progress, t0)
+            studies.append(law.study)
+            refs[s.law], rows_by[s.law], info[s.law] = law.reference, law.rows, law.info
+            if law.chosen is not None:
+                chosen[s.law] = law.chosen
         write_trials(specs, studies, out)
         if chosen:
             write_design(specs, out, chosen)
@@ -193,22 +231,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         bounds: dict[str, list[str]] = {}
         drew = False
         if chosen and spec.verify_scenarios and not args.no_verify:
-            from . import bounds as bounds_mod
-            from .report import best_of
-
-            sweeps = {}
-            for s in specs:
-                best = best_of(rows_by[s.law])
-                if best is not None and best.tracking > s.bound:
-                    stage(t0, f"verification: what bounds {s.law.upper()}: c and K of its most accurate design "
-                              f"(trial {best.number}) scaled by {len(bounds_mod.FACTORS)} factors, {len(bounds_mod.CONDITIONS)} ways")
-                    points = bounds_mod.sweep(s, best.values, cluster, ship, s.sha256[:16])
-                    sweeps[s.law] = (best.values, points)
-                    bounds[s.law] = bounds_mod.summary(s, best.values, points)
-            if sweeps:
-                bounds_mod.write_points(sweeps, out / "bounds.json")
-                bounds_mod.figure(specs, sweeps, out / "bandwidth.png")
-                drew = True
+            bounds, drew = _what_bounds(specs, rows_by, out, cluster, ship, t0)
             cluster.close()
             cluster = None
             from .verify import run_verification

@@ -9,13 +9,12 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..config import LAWS, RunSpec, runs
-from ..validate import Catalogue, UsageError, check_run, check_value, nearest
+from ..validate import Catalogue, UsageError, check_run, check_value, nearest, read_spec
 from ..validate import spec_count as _count
 from ..validate import spec_number as _num
 from ..validate import spec_table as _keys
@@ -250,13 +249,7 @@ def _laws(d: dict[str, Any]) -> tuple[str, ...]:
 def load_spec(path: Path, cat: Catalogue, builtin: Path) -> tuple[TuneSpec, ...]:
     """Read and check a tuning spec, one TuneSpec per law it tunes (in the spec's order);
     `builtin` is our scenarios.toml, layered under `scenario_file`."""
-    try:
-        with open(path, "rb") as f:
-            d = tomllib.load(f)
-    except FileNotFoundError:
-        raise UsageError(f"tuning spec {str(path)!r}: no such file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"tuning spec {path}: not valid TOML: {e}") from None
+    d = read_spec(path, "tuning spec")
     _keys("spec", d, TOP_KEYS)
     laws = _laws(d)
     opt = _keys("optimizer", d.get("optimizer", {}), OPTIMIZER_KEYS)
