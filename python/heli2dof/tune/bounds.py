@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from ..study.execute import Cluster, FmuShipment, chunk_task
+from ..study.execute import Cluster, FmuShipment
+from .optimize import score_tasks
 from .spec import TuneSpec
-from .trials import candidate_runs, plant_samples, score
+from .trials import candidate_runs, plant_samples
 
 FACTORS = tuple(float(2.0 ** (k / 2)) for k in range(-4, 11))  # 0.25 .. 32
 # The rig's effects in groups, taken out one more at a time: each condition is the base runs with
@@ -92,7 +93,7 @@ def sweep(spec: TuneSpec, values: dict[str, Any], cluster: Cluster, ship: FmuShi
     samples = plant_samples(spec)
     base = candidate_runs(spec, values, samples)
     gains = dict(spec.loop_gains)
-    jobs = []
+    tasks, where = [], []
     last: list[tuple[Any, ...]] | None = None
     for name, _what, plant, controller in CONDITIONS:
         # A condition that takes out nothing the previous one had (a preset without stops) is not run.
@@ -101,20 +102,10 @@ def sweep(spec: TuneSpec, values: dict[str, Any], cluster: Cluster, ship: FmuShi
             continue
         last = now
         for f in FACTORS:
-            runs = [_override(r, plant, controller, f, gains) for r in base]
-            fut = cluster.client.submit(chunk_task, ship.name, "native", runs, spec.smoothness == "hf_rms",
-                                        key=f"heli2dof-bounds-{key}-{name}-{f:g}", retries=2, pure=False)
-            jobs.append((name, f, fut))
-    out = []
-    try:
-        for name, f, fut in jobs:
-            s = score(spec, fut.result())
-            out.append(Point(name, f, math.inf if s.diverged else s.worst_error, s.diverged))
-    finally:
-        for _n, _f, fut in jobs:
-            if not fut.done():
-                fut.cancel()
-    return out
+            tasks.append((f"heli2dof-bounds-{key}-{name}-{f:g}", [_override(r, plant, controller, f, gains) for r in base]))
+            where.append((name, f))
+    scores = score_tasks(cluster, ship, spec, tasks)
+    return [Point(name, f, math.inf if s.diverged else s.worst_error, s.diverged) for (name, f), s in zip(where, scores)]
 
 
 def lag_phase(spec: TuneSpec, values: dict[str, Any], omega: float) -> dict[str, float]:

@@ -151,18 +151,25 @@ class Progress:
             self.bar.close()
 
 
-def evaluate(cluster: Cluster, ship: FmuShipment, spec: TuneSpec, key: str, batch: list[tuple[int, dict[str, Any]]],
-             samples: np.ndarray) -> list[Score]:
-    """The candidates' runs on the cluster, one task per candidate; scores in the batch's order."""
-    futures = [cluster.client.submit(chunk_task, ship.name, "native", candidate_runs(spec, values, samples),
-                                     spec.smoothness == "hf_rms", key=f"heli2dof-tune-{key}-{number}", retries=2, pure=False)
-               for number, values in batch]
+def score_tasks(cluster: Cluster, ship: FmuShipment, spec: TuneSpec, tasks: list[tuple[str, list[dict[str, Any]]]]
+                ) -> list[Score]:
+    """Each (key, runs) as one Dask task through the native engine; the scores in the tasks'
+    order. If one fails or the tuning is interrupted, the unfinished tasks are cancelled."""
+    futures = [cluster.client.submit(chunk_task, ship.name, "native", runs, spec.wants_hf, key=key, retries=2, pure=False)
+               for key, runs in tasks]
     try:
         return [score(spec, f.result()) for f in futures]
     finally:
         for f in futures:
             if not f.done():
                 f.cancel()
+
+
+def evaluate(cluster: Cluster, ship: FmuShipment, spec: TuneSpec, key: str, batch: list[tuple[int, dict[str, Any]]],
+             samples: np.ndarray) -> list[Score]:
+    """The candidates' runs on the cluster, one task per candidate; scores in the batch's order."""
+    return score_tasks(cluster, ship, spec, [(f"heli2dof-tune-{key}-{number}", candidate_runs(spec, values, samples))
+                                             for number, values in batch])
 
 
 def tell(study: Any, trial: Any, s: Score) -> None:
@@ -231,4 +238,4 @@ def optimize(spec: TuneSpec, study: Any, cluster: Cluster, fmus: dict[str, bytes
 def reference_score(spec: TuneSpec, engine: Any) -> Score:
     """The base runs' own settings (the paper's gains on the preset), judged like a candidate."""
     values = {p.name: p.paper for p in spec.params}
-    return score(spec, engine.run_chunk(candidate_runs(spec, values, plant_samples(spec)), spec.smoothness == "hf_rms"))
+    return score(spec, engine.run_chunk(candidate_runs(spec, values, plant_samples(spec)), spec.wants_hf))

@@ -104,6 +104,11 @@ class TuneSpec:
         return hashlib.sha256(text.encode()).hexdigest()
 
     @property
+    def wants_hf(self) -> bool:
+        """Whether the runs need the voltages' RMS above 10 Hz, which the engines compute on request."""
+        return self.smoothness == "hf_rms"
+
+    @property
     def study_name(self) -> str:
         """This law's study in the journal."""
         return f"heli2dof-tune-{self.law}"
