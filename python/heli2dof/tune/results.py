@@ -22,7 +22,6 @@ from .trials import Score, controller_values
 
 TRIALS = "trials.parquet"
 TUNED = "tuned.toml"
-FRAGMENT = "study_fragment.toml"
 
 
 @dataclass(frozen=True)
