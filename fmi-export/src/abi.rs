@@ -69,6 +69,69 @@ pub unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Res<&'a mut [
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }
 
+/// Whether the two arrays of an FMI 2.0 getter or setter (`vr[]` and `value[]`, which share
+/// one length `n`) hold anything: the length and both pointers checked at once.
+#[inline(always)]
+fn check_pair(vr_null: bool, v_null: bool, n: usize) -> Res<bool> {
+    if n == 0 {
+        return Ok(false);
+    }
+    if vr_null || v_null || n > MAX_ARRAY {
+        return Err(bad_pair(vr_null, v_null, n));
+    }
+    Ok(true)
+}
+
+/// A setter's references and values.
+///
+/// # Safety
+/// `vr` and `v` each point to `n` readable elements (or `n` is 0).
+#[inline(always)]
+pub unsafe fn slice_pair<'a, T, U>(vr: *const T, v: *const U, n: usize) -> Res<(&'a [T], &'a [U])> {
+    if !check_pair(vr.is_null(), v.is_null(), n)? {
+        return Ok((&[], &[]));
+    }
+    // SAFETY: both non-null, the length bounded; the host guarantees n elements each.
+    Ok(unsafe {
+        (
+            std::slice::from_raw_parts(vr, n),
+            std::slice::from_raw_parts(v, n),
+        )
+    })
+}
+
+/// A getter's references and the array the values go to.
+///
+/// # Safety
+/// `vr` points to `n` readable elements and `v` to `n` writable ones (or `n` is 0).
+#[inline(always)]
+pub unsafe fn slice_pair_mut<'a, T, U>(
+    vr: *const T,
+    v: *mut U,
+    n: usize,
+) -> Res<(&'a [T], &'a mut [U])> {
+    if !check_pair(vr.is_null(), v.is_null(), n)? {
+        return Ok((&[], &mut []));
+    }
+    // SAFETY: as above, the values writable.
+    Ok(unsafe {
+        (
+            std::slice::from_raw_parts(vr, n),
+            std::slice::from_raw_parts_mut(v, n),
+        )
+    })
+}
+
+#[cold]
+#[inline(never)]
+fn bad_pair(vr_null: bool, v_null: bool, n: usize) -> Fail {
+    match (vr_null, v_null) {
+        (true, _) => bad_array(true, n, "vr[]"),
+        (_, true) => bad_array(true, n, "value[]"),
+        _ => bad_array(false, n, "vr[]"),
+    }
+}
+
 /// # Safety
 /// `p` is NULL or a NUL-terminated string.
 pub unsafe fn string(p: *const c_char) -> Option<String> {
@@ -124,15 +187,21 @@ pub unsafe fn call<M: FmuModel>(
     if inst.tracing() {
         trace(inst, fname);
     }
+    // The failure is turned into a status inside the guard, so that only the status comes
+    // out of it: the success path moves no `Fail` around (and a panic while logging a failure
+    // is caught like any other).
     let r = catch_unwind(AssertUnwindSafe(|| {
-        if let Some(want) = only.filter(|w| *w != inst.core.interface) {
-            return Err(wrong_interface(fname, want, inst.core.interface));
+        let result = match only.filter(|w| *w != inst.core.interface) {
+            Some(want) => Err(wrong_interface(fname, want, inst.core.interface)),
+            None => inst.check_state(fname, mask).and_then(|()| f(inst)),
+        };
+        match result {
+            Ok(()) => Status::Ok,
+            Err(fail) => failed(inst, fname, fail),
         }
-        inst.check_state(fname, mask).and_then(|()| f(inst))
     }));
     match r {
-        Ok(Ok(())) => Status::Ok,
-        Ok(Err(fail)) => failed(inst, fname, fail),
+        Ok(status) => status,
         Err(_) => panicked(inst, fname),
     }
 }

@@ -447,6 +447,23 @@ impl<M: FmuModel> Instance<M> {
     #[inline(always)]
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
         self.prepare_get()?;
+        // As in `set_reals`: no call in the loop; a reference that is not a Real, or a lazy one
+        // not computed yet, sends the call to the path that computes or refuses it.
+        let derived = !self.core.derived_dirty;
+        for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+            match M::VARIABLES.get(*vr as usize) {
+                Some(v) if v.ty == VarType::Real && (derived || !v.lazy) => {
+                    *o = self.core.values.r(*vr);
+                }
+                _ => return self.get_real_checked(vrs, out),
+            }
+        }
+        Ok(())
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn get_real_checked(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
             let v = Self::var(*vr, VarType::Real)?;
             if v.lazy && self.core.derived_dirty {
@@ -460,8 +477,10 @@ impl<M: FmuModel> Instance<M> {
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {
         self.prepare_get()?;
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            Self::var(*vr, VarType::Integer)?;
-            *o = self.core.values.i(*vr);
+            match M::VARIABLES.get(*vr as usize) {
+                Some(v) if v.ty == VarType::Integer => *o = self.core.values.i(*vr),
+                v => return Err(Self::bad_reference(*vr, v, VarType::Integer)),
+            }
         }
         Ok(())
     }
@@ -469,8 +488,10 @@ impl<M: FmuModel> Instance<M> {
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [i32]) -> Res {
         self.prepare_get()?;
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            Self::var(*vr, VarType::Boolean)?;
-            *o = i32::from(self.core.values.b(*vr));
+            match M::VARIABLES.get(*vr as usize) {
+                Some(v) if v.ty == VarType::Boolean => *o = i32::from(self.core.values.b(*vr)),
+                v => return Err(Self::bad_reference(*vr, v, VarType::Boolean)),
+            }
         }
         Ok(())
     }
@@ -494,6 +515,40 @@ impl<M: FmuModel> Instance<M> {
     /// pass as the values.
     #[inline(always)]
     fn set_reals<const SCALAR3: bool>(&mut self, vrs: &[u32], vals: &[f64]) -> Res<bool> {
+        // Every check of a value is a few comparisons against its table entry, with no call in
+        // the loop (so nothing to save around one); the first value that fails any of them
+        // sends the whole call to `set_reals_checked`, which finds out what is wrong and says so.
+        let state = self.core.state.bit();
+        let mut params = false;
+        for (vr, x) in vrs.iter().zip(vals) {
+            match M::VARIABLES.get(*vr as usize) {
+                // The declared min/max is the whole check (`lo`/`hi` are those bounds clipped
+                // to the finite numbers): the range a host reads in the model description is
+                // exactly the range the FMU accepts.
+                Some(v)
+                    if v.ty == VarType::Real
+                        && v.settable_in & state != 0
+                        && (!SCALAR3 || (v.len3 == 1 && v.ty3 == VarType3::Float64))
+                        && *x >= v.lo
+                        && *x <= v.hi =>
+                {
+                    params |= v.causality == Causality::Parameter;
+                }
+                _ => return self.set_reals_checked::<SCALAR3>(vrs, vals),
+            }
+        }
+        for (vr, x) in vrs.iter().zip(vals) {
+            self.core.values.set_r(*vr, *x);
+        }
+        self.mark_set(!vrs.is_empty(), params);
+        Ok(true)
+    }
+
+    /// `set_reals` when some value fails its checks: the same checks one at a time, so that
+    /// the refusal names the first reference and the reason.
+    #[cold]
+    #[inline(never)]
+    fn set_reals_checked<const SCALAR3: bool>(&mut self, vrs: &[u32], vals: &[f64]) -> Res<bool> {
         let mut params = false;
         for (vr, x) in vrs.iter().zip(vals) {
             let v = self.settable_var(*vr, VarType::Real)?;
@@ -503,8 +558,6 @@ impl<M: FmuModel> Instance<M> {
             if !(x.is_finite() && *x >= v.min && *x <= v.max) {
                 return Err(Self::bad_real(v, *x));
             }
-            // The declared min/max is the whole check: the range a host reads in the model
-            // description is exactly the range the FMU accepts.
             params |= v.causality == Causality::Parameter;
         }
         for (vr, x) in vrs.iter().zip(vals) {
@@ -839,13 +892,17 @@ impl<M: FmuModel> Instance<M> {
     pub fn get_float64(&mut self, vrs: &[u32], out: &mut [f64]) -> Res {
         if vrs.len() == out.len() {
             self.prepare_get()?;
+            // As in `get_real`: anything but a scalar Float64 that is ready goes the general way.
+            let derived = !self.core.derived_dirty;
             let mut scalars = true;
             for (vr, o) in vrs.iter().zip(out.iter_mut()) {
                 match M::VARIABLES.get(*vr as usize) {
-                    Some(v) if v.len3 == 1 && v.ty3 == VarType3::Float64 && *vr != M::TIME_VR3 => {
-                        if v.lazy && self.core.derived_dirty {
-                            self.prepare_derived()?;
-                        }
+                    Some(v)
+                        if v.len3 == 1
+                            && v.ty3 == VarType3::Float64
+                            && *vr != M::TIME_VR3
+                            && (derived || !v.lazy) =>
+                    {
                         *o = self.core.values.r(*vr);
                     }
                     _ => {

@@ -42,6 +42,10 @@ pub struct VarInfo {
     /// Inclusive bounds (Enumerations: the item range); infinite when absent.
     pub min: f64,
     pub max: f64,
+    /// The same bounds clipped to the finite numbers, so that `lo <= x && x <= hi` alone also
+    /// refuses NaN and the infinities: the setters' whole check of a value in two comparisons.
+    pub lo: f64,
+    pub hi: f64,
     /// States (bits of `State`) in which fmi2Set* may write it: [`settable_mask`].
     pub settable_in: u32,
     /// The declared nominal (1 when absent): Model Exchange hosts scale tolerances by it.

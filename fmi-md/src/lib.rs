@@ -425,12 +425,14 @@ pub fn rust_table(md: &ModelDescription, f3: &fmi3::Fmi3) -> Result<String, Stri
         let start = start_f64(v)?;
         let _ = writeln!(
             s,
-            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {}, len3: {}, ty3: fmi_export::VarType3::{}, lazy: {} }},",
+            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, lo: {}, hi: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {}, len3: {}, ty3: fmi_export::VarType3::{}, lazy: {} }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
             rust_f64(v.min.unwrap_or(f64::NEG_INFINITY)),
             rust_f64(v.max.unwrap_or(f64::INFINITY)),
+            rust_f64(v.min.unwrap_or(f64::MIN).max(f64::MIN)),
+            rust_f64(v.max.unwrap_or(f64::MAX).min(f64::MAX)),
             rust_f64(v.nominal.unwrap_or(1.0)),
             f3.variables
                 .iter()

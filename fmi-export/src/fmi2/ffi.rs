@@ -4,7 +4,7 @@
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
 use super::types::*;
-use crate::abi::{self, slice, slice_mut, string};
+use crate::abi::{self, slice, slice_mut, slice_pair, slice_pair_mut, string};
 use crate::host::{LogSink, Standard};
 use crate::instance::{Fail, Instance, Res};
 use crate::model::{FmuModel, Interface};
@@ -229,8 +229,7 @@ macro_rules! getter {
         ) -> Status {
             unsafe {
                 call::<M>(c, stringify!($fname), state::GET, |i| {
-                    let vr = slice(vr, n, "vr[]")?;
-                    let value = slice_mut(value, n, "value[]")?;
+                    let (vr, value) = slice_pair_mut(vr, value, n)?;
                     i.$method(vr, value)
                 })
             }
@@ -248,8 +247,7 @@ macro_rules! setter {
         ) -> Status {
             unsafe {
                 call::<M>(c, stringify!($fname), state::SET, |i| {
-                    let vr = slice(vr, n, "vr[]")?;
-                    let value = slice(value, n, "value[]")?;
+                    let (vr, value) = slice_pair(vr, value, n)?;
                     i.$method(vr, value)
                 })
             }
