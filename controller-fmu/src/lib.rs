@@ -200,11 +200,28 @@ fn write_xi(v: &mut Values, xi: &Vec2) {
 }
 
 fn measurement(v: &Values) -> Measurement {
+    let [theta, psi, dtheta, dpsi] = v.block::<4>(vr::THETA);
     Measurement {
-        x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
-        dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
+        x: Vec2::new(theta, psi),
+        dx: Vec2::new(dtheta, dpsi),
     }
 }
+
+// The blocks of consecutive references that `measurement` reads and `calculate` writes in one
+// bounds check each.
+const _: () = assert!(
+    vr::PSI == vr::THETA + 1
+        && vr::DTHETA == vr::THETA + 2
+        && vr::DPSI == vr::THETA + 3
+        && vr::VY == vr::VP + 1
+        && vr::S_THETA == vr::VP + 2
+        && vr::S_PSI == vr::VP + 3
+        && vr::E_THETA == vr::VP + 4
+        && vr::E_PSI == vr::VP + 5
+        && vr::THETA_D == vr::VP + 6
+        && vr::PSI_D == vr::VP + 7
+        && vr::DPSI_EST == vr::DTHETA_EST + 1
+);
 
 /// Where the built-in reference has a corner (a jump of the reference or of one of the
 /// derivatives the controller uses): the time events of Model Exchange.
@@ -466,15 +483,18 @@ impl FmuModel for Controller {
             (&self.cfg, &self.reference)
         };
         let me = ctx.interface == Interface::ModelExchange;
+        let held;
         let est = if ctx.initializing {
             // The nominal parameters may still change in initialization mode: show the
             // estimates and output they imply without committing to them yet.
-            Estimates::nominal(&cfg.p_nom)
+            held = Estimates::nominal(&cfg.p_nom);
+            &held
         } else if me {
             // The host owns the continuous states.
-            read_estimates(v)
+            held = read_estimates(v);
+            &held
         } else {
-            self.est
+            &self.est
         };
         let m = measurement(v);
         let r = reference_at(source, v, t);
@@ -489,7 +509,7 @@ impl FmuModel for Controller {
                     Decision::Hold(_) => m.dx,
                 };
                 let out = cfg
-                    .output(&est, &Measurement { x: m.x, dx: rate }, &r)
+                    .output(est, &Measurement { x: m.x, dx: rate }, &r)
                     .map_err(fail)?;
                 (out, out.u, rate)
             } else {
@@ -500,7 +520,7 @@ impl FmuModel for Controller {
             match self.timing.decide(t, &m.x, &m.dx) {
                 Decision::Sample(rate, estimator) => {
                     let sampled = Measurement { x: m.x, dx: rate };
-                    let out = cfg.output(&est, &sampled, &r).map_err(fail)?;
+                    let out = cfg.output(est, &sampled, &r).map_err(fail)?;
                     self.timing.pending(t, out, estimator, rate);
                     (out, self.timing.sent(&out.u), rate)
                 }
@@ -510,22 +530,19 @@ impl FmuModel for Controller {
                 }
             }
         } else {
-            let out = cfg.output(&est, &m, &r).map_err(fail)?;
+            let out = cfg.output(est, &m, &r).map_err(fail)?;
             (out, out.u, m.dx)
         };
-        v.set_r(vr::VP, sent.x);
-        v.set_r(vr::VY, sent.y);
-        v.set_r(vr::DTHETA_EST, rate.x);
-        v.set_r(vr::DPSI_EST, rate.y);
-        v.set_r(vr::S_THETA, out.s.x);
-        v.set_r(vr::S_PSI, out.s.y);
-        v.set_r(vr::E_THETA, out.e.x);
-        v.set_r(vr::E_PSI, out.e.y);
-        v.set_r(vr::THETA_D, r.x.x);
-        v.set_r(vr::PSI_D, r.x.y);
+        v.set_block(
+            vr::VP,
+            [
+                sent.x, sent.y, out.s.x, out.s.y, out.e.x, out.e.y, r.x.x, r.x.y,
+            ],
+        );
+        v.set_block(vr::DTHETA_EST, [rate.x, rate.y]);
         v.set_b(vr::SATURATED, out.saturated);
         if ctx.initializing {
-            write_estimates(v, &est);
+            write_estimates(v, est);
             write_xi(v, &Vec2::zeros());
         }
         self.last = out;

@@ -6,7 +6,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use heli::Vec2;
 use heli::control::{ControllerConfig, Estimates, Measurement};
 use heli::integrator::{Method, PlantState, SineDisturbance, StepInputs, advance};
-use heli::plant::PlantParams;
+use heli::plant::{Coefficients, PlantParams};
 use heli::reference::{RefKind, Reference};
 use heli_cosim::Pair;
 use std::hint::black_box;
@@ -153,10 +153,11 @@ fn benches(c: &mut Criterion) {
     };
     let mut s = PlantState::default();
     let mut td = 0.0;
+    let coef = Coefficients::of(&params);
     c.bench_function("model: one RK4 step of eq. (1) (no FMI)", |b| {
         b.iter(|| {
             let inputs = StepInputs {
-                params: &params,
+                coef: &coef,
                 u: hover,
                 d_ext: Vec2::zeros(),
                 d_int: &dist,

@@ -3,7 +3,7 @@
 use crate::host::{LogSink, Standard, Status};
 use crate::model::{Ctx, EventUpdate, FmuModel, Interface, Log};
 use crate::state::State;
-use crate::vars::{Causality, Values, Var3, VarInfo, VarType, VarType3};
+use crate::vars::{fast, Causality, Values, Var3, VarInfo, VarType, VarType3};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ffi::CString;
@@ -449,16 +449,25 @@ impl<M: FmuModel> Instance<M> {
         self.prepare_get()?;
         // As in `set_reals`: no call in the loop; a reference that is not a Real, or a lazy one
         // not computed yet, sends the call to the path that computes or refuses it.
-        let derived = !self.core.derived_dirty;
+        let ready = self.ready_real();
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
             match M::VARIABLES.get(*vr as usize) {
-                Some(v) if v.ty == VarType::Real && (derived || !v.lazy) => {
-                    *o = self.core.values.r(*vr);
-                }
+                Some(v) if v.fast & ready != 0 => *o = self.core.values.r(*vr),
                 _ => return self.get_real_checked(vrs, out),
             }
         }
         Ok(())
+    }
+
+    /// The bit of [`VarInfo::fast`] that a Real needs to be read as it is now: any Real when
+    /// the lazy variables are up to date, else one that is not lazy.
+    #[inline(always)]
+    fn ready_real(&self) -> u32 {
+        if self.core.derived_dirty {
+            fast::PLAIN_REAL
+        } else {
+            fast::REAL
+        }
     }
 
     #[cold]
@@ -518,29 +527,22 @@ impl<M: FmuModel> Instance<M> {
         // Every check of a value is a few comparisons against its table entry, with no call in
         // the loop (so nothing to save around one); the first value that fails any of them
         // sends the whole call to `set_reals_checked`, which finds out what is wrong and says so.
-        let state = self.core.state.bit();
-        let mut params = false;
+        // A Real settable in this state (and with SCALAR3 a scalar Float64) has all these bits.
+        let need = self.core.state.bit() | if SCALAR3 { fast::SCALAR_FLOAT64 } else { 0 };
+        let mut seen = 0;
         for (vr, x) in vrs.iter().zip(vals) {
             match M::VARIABLES.get(*vr as usize) {
                 // The declared min/max is the whole check (`lo`/`hi` are those bounds clipped
                 // to the finite numbers): the range a host reads in the model description is
                 // exactly the range the FMU accepts.
-                Some(v)
-                    if v.ty == VarType::Real
-                        && v.settable_in & state != 0
-                        && (!SCALAR3 || (v.len3 == 1 && v.ty3 == VarType3::Float64))
-                        && *x >= v.lo
-                        && *x <= v.hi =>
-                {
-                    params |= v.causality == Causality::Parameter;
-                }
+                Some(v) if v.fast & need == need && *x >= v.lo && *x <= v.hi => seen |= v.fast,
                 _ => return self.set_reals_checked::<SCALAR3>(vrs, vals),
             }
         }
         for (vr, x) in vrs.iter().zip(vals) {
             self.core.values.set_r(*vr, *x);
         }
-        self.mark_set(!vrs.is_empty(), params);
+        self.mark_set(!vrs.is_empty(), seen & fast::PARAMETER != 0);
         Ok(true)
     }
 
@@ -610,18 +612,16 @@ impl<M: FmuModel> Instance<M> {
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Res {
-        if !(h.is_finite() && h > 0.0) {
-            return Err(Fail::refuse(format!(
-                "communicationStepSize = {h} must be finite and > 0"
-            )));
+        // Written so that NaN fails each comparison: finite and > 0 in two of them.
+        if !(h > 0.0 && h <= f64::MAX) {
+            return Err(bad_step_size(h));
         }
         let now = self.core.time;
         // Importers accumulate rounding (2.950000000003 for 2.95): accept a relative 1e-9.
+        // A NaN or infinite point fails the comparison (the FMU's time is always finite).
         let tol = 1e-9 * now.abs().max(h).max(1.0);
-        if !t.is_finite() || (t - now).abs() > tol {
-            return Err(Fail::refuse(format!(
-                "currentCommunicationPoint = {t} does not match the FMU's time {now}"
-            )));
+        if !((t - now).abs() <= tol) {
+            return Err(bad_point(t, now));
         }
         if let Some(stop) = self
             .core
@@ -673,11 +673,18 @@ impl<M: FmuModel> Instance<M> {
     #[inline(always)]
     pub fn set_continuous_states(&mut self, x: &[f64]) -> Res {
         Self::check_count("states", x.len(), M::STATES.len())?;
-        if !x.iter().all(|v| v.is_finite()) {
+        // Without a branch per state: the states are all checked, then all written.
+        if !x.iter().fold(true, |ok, v| ok & v.is_finite()) {
             return Err(Self::bad_states(x));
         }
-        for (vr, v) in M::STATES.iter().zip(x) {
-            self.core.values.set_r(*vr, *v);
+        // The table up to the last state, taken once, so that the writes at the constant
+        // references need no bounds check of their own.
+        if let Some(real) = self.core.values.real.get_mut(..states_end(M::STATES)) {
+            for (vr, v) in M::STATES.iter().zip(x) {
+                if let Some(slot) = real.get_mut(*vr as usize) {
+                    *slot = *v;
+                }
+            }
         }
         self.core.dirty = true;
         Ok(())
@@ -893,16 +900,14 @@ impl<M: FmuModel> Instance<M> {
         if vrs.len() == out.len() {
             self.prepare_get()?;
             // As in `get_real`: anything but a scalar Float64 that is ready goes the general way.
-            let derived = !self.core.derived_dirty;
+            let need = self.ready_real() | fast::SCALAR_FLOAT64;
+            // The independent variable goes the general way (a constant test where, as usual,
+            // its reference lies outside the table).
+            let time_in_table = (M::TIME_VR3 as usize) < M::VARIABLES.len();
             let mut scalars = true;
             for (vr, o) in vrs.iter().zip(out.iter_mut()) {
                 match M::VARIABLES.get(*vr as usize) {
-                    Some(v)
-                        if v.len3 == 1
-                            && v.ty3 == VarType3::Float64
-                            && *vr != M::TIME_VR3
-                            && (derived || !v.lazy) =>
-                    {
+                    Some(v) if v.fast & need == need && !(time_in_table && *vr == M::TIME_VR3) => {
                         *o = self.core.values.r(*vr);
                     }
                     _ => {
@@ -1223,4 +1228,23 @@ fn bound(x: f64) -> String {
     } else {
         format!("{x:e}")
     }
+}
+
+/// One past the largest of `states` (for the model's constant state references the compiler
+/// folds it to a constant).
+#[inline(always)]
+fn states_end(states: &[u32]) -> usize {
+    states.iter().max().map_or(0, |vr| *vr as usize + 1)
+}
+
+#[cold]
+fn bad_step_size(h: f64) -> Fail {
+    Fail::refuse(format!("communicationStepSize = {h} must be finite and > 0"))
+}
+
+#[cold]
+fn bad_point(t: f64, now: f64) -> Fail {
+    Fail::refuse(format!(
+        "currentCommunicationPoint = {t} does not match the FMU's time {now}"
+    ))
 }

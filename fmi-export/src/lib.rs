@@ -29,7 +29,8 @@ pub mod vars;
 pub use host::{Standard, Status};
 pub use model::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log};
 pub use vars::{
-    settable_mask, Causality, Dependency3, Values, Var3, VarInfo, VarType, VarType3, Variability,
+    fast_flags, settable_mask, Causality, Dependency3, Values, Var3, VarInfo, VarType, VarType3,
+    Variability,
 };
 
 /// Export both C ABIs, FMI 2.0 and FMI 3.0, for `$model` from the calling `cdylib`: one binary

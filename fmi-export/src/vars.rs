@@ -57,6 +57,48 @@ pub struct VarInfo {
     /// Computed on demand by [`crate::FmuModel::calculate_derived`] (state derivatives and event
     /// indicators), so that a co-simulation step does not pay for them.
     pub lazy: bool,
+    /// What the Real getters' and setters' success path asks of a variable, as bits
+    /// ([`fast_flags`]), so that it asks with one mask test.
+    pub fast: u32,
+}
+
+/// [`VarInfo::fast`]: the states in which a Real may be set (bits of `State`, none for the
+/// other types), and these bits above them.
+pub mod fast {
+    /// A Parameter (setting it refreshes what the model derives from parameters).
+    pub const PARAMETER: u32 = 1 << 16;
+    /// A Real that is not lazy: it can be read without computing anything more.
+    pub const PLAIN_REAL: u32 = 1 << 17;
+    /// A Real.
+    pub const REAL: u32 = 1 << 18;
+    /// An FMI 3.0 scalar Float64 (its slot is its value reference).
+    pub const SCALAR_FLOAT64: u32 = 1 << 19;
+}
+
+/// The bits of [`VarInfo::fast`], computed at compile time in the generated table.
+pub const fn fast_flags(
+    ty: VarType,
+    causality: Causality,
+    variability: Variability,
+    lazy: bool,
+    len3: u32,
+    ty3: VarType3,
+) -> u32 {
+    let real = matches!(ty, VarType::Real);
+    let mut f = 0;
+    if real {
+        f |= settable_mask(causality, variability) | fast::REAL;
+        if !lazy {
+            f |= fast::PLAIN_REAL;
+        }
+    }
+    if matches!(causality, Causality::Parameter) {
+        f |= fast::PARAMETER;
+    }
+    if len3 == 1 && matches!(ty3, VarType3::Float64) {
+        f |= fast::SCALAR_FLOAT64;
+    }
+    f
 }
 
 /// Where fmi2SetXXX may write a variable (FMI 2.0 sections 3.2.3 and 4.2.4): inputs in
@@ -113,6 +155,26 @@ impl Values {
 
     pub fn b(&self, vr: u32) -> bool {
         self.boolean.get(vr as usize).copied().unwrap_or(false)
+    }
+
+    /// The reals of `N` consecutive references from `first` in one bounds check (zeros if the
+    /// block is not in the table, as `r` gives 0 for an unknown reference).
+    #[inline]
+    pub fn block<const N: usize>(&self, first: u32) -> [f64; N] {
+        let first = first as usize;
+        self.real
+            .get(first..first.saturating_add(N))
+            .and_then(|s| <[f64; N]>::try_from(s).ok())
+            .unwrap_or([0.0; N])
+    }
+
+    /// Write `N` consecutive reals from `first` (nothing if the block is not in the table).
+    #[inline]
+    pub fn set_block<const N: usize>(&mut self, first: u32, x: [f64; N]) {
+        let first = first as usize;
+        if let Some(s) = self.real.get_mut(first..first.saturating_add(N)) {
+            s.copy_from_slice(&x);
+        }
     }
 
     pub fn set_r(&mut self, vr: u32, v: f64) {

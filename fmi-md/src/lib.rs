@@ -423,9 +423,24 @@ pub fn rust_table(md: &ModelDescription, f3: &fmi3::Fmi3) -> Result<String, Stri
             other => return Err(format!("{}: variability {other}", v.name)),
         };
         let start = start_f64(v)?;
+        let len3 = f3
+            .variables
+            .iter()
+            .find(|x| x.vr == v.vr)
+            .map_or(0, |x| x.len);
+        let ty3 = match v.kind {
+            Kind::Real => "Float64",
+            Kind::Integer => "Int32",
+            Kind::Enumeration => "Enumeration",
+            Kind::Boolean => "Boolean",
+        };
+        // Computed on demand: the state derivatives that are not states themselves, and the
+        // event indicators (FmuModel::calculate_derived).
+        let lazy = (v.derivative.is_some() && !md.states.contains(&v.vr))
+            || v.description.starts_with("Event indicator ");
         let _ = writeln!(
             s,
-            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, lo: {}, hi: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {}, len3: {}, ty3: fmi_export::VarType3::{}, lazy: {} }},",
+            "    fmi_export::VarInfo {{ name: {:?}, vr: {}, ty: fmi_export::VarType::{ty}, causality: fmi_export::Causality::{caus}, variability: fmi_export::Variability::{var}, start: {}, min: {}, max: {}, lo: {}, hi: {}, settable_in: fmi_export::settable_mask(fmi_export::Causality::{caus}, fmi_export::Variability::{var}), nominal: {}, len3: {len3}, ty3: fmi_export::VarType3::{ty3}, lazy: {lazy}, fast: fmi_export::fast_flags(fmi_export::VarType::{ty}, fmi_export::Causality::{caus}, fmi_export::Variability::{var}, {lazy}, {len3}, fmi_export::VarType3::{ty3}) }},",
             v.name,
             v.vr,
             start.map_or("None".to_owned(), |x| format!("Some({})", rust_f64(x))),
@@ -434,20 +449,6 @@ pub fn rust_table(md: &ModelDescription, f3: &fmi3::Fmi3) -> Result<String, Stri
             rust_f64(v.min.unwrap_or(f64::MIN).max(f64::MIN)),
             rust_f64(v.max.unwrap_or(f64::MAX).min(f64::MAX)),
             rust_f64(v.nominal.unwrap_or(1.0)),
-            f3.variables
-                .iter()
-                .find(|x| x.vr == v.vr)
-                .map_or(0, |x| x.len),
-            match v.kind {
-                Kind::Real => "Float64",
-                Kind::Integer => "Int32",
-                Kind::Enumeration => "Enumeration",
-                Kind::Boolean => "Boolean",
-            },
-            // Computed on demand: the state derivatives that are not states themselves, and the
-            // event indicators (FmuModel::calculate_derived).
-            (v.derivative.is_some() && !md.states.contains(&v.vr))
-                || v.description.starts_with("Event indicator "),
         );
     }
     let _ = writeln!(s, "];");

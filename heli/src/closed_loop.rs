@@ -4,7 +4,7 @@
 
 use crate::control::{ControlOutput, ControllerConfig, Estimates, Measurement};
 use crate::integrator::{advance, Method, PlantState, SineDisturbance, StepInputs};
-use crate::plant::PlantParams;
+use crate::plant::{Coefficients, PlantParams};
 use crate::reference::Reference;
 use crate::Vec2;
 
@@ -43,6 +43,7 @@ pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<(
     let mut est = Estimates::nominal(&s.controller.p_nom);
     let det_min = ControllerConfig::SINGULARITY_FRACTION * est.g.determinant().abs();
     let mut xi = Vec2::zeros();
+    let coef = Coefficients::of(&s.plant);
     let mut state = PlantState::default();
     // The FMUs' clock after a step is the master's point plus the step (which can differ from
     // the next grid point in the last bit); the controller's reference is evaluated on it.
@@ -65,7 +66,7 @@ pub fn run(s: &Setup, grid: &[f64], mut record: impl FnMut(&Sample)) -> Option<(
         s.controller.adapt(&mut est, &mut xi, &out, h, det_min);
         let (u, _) = crate::plant::saturate(&out.u, &s.v_max_plant);
         let inputs = StepInputs {
-            params: &s.plant,
+            coef: &coef,
             u,
             d_ext: Vec2::zeros(),
             d_int: &s.disturbance,

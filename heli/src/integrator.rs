@@ -1,6 +1,6 @@
 //! Integration of eq. (1) over one communication step with the inputs held (zero-order hold).
 
-use crate::plant::{Coefficients, PlantParams};
+use crate::plant::Coefficients;
 use crate::rig::{Actuator, PitchStop};
 use crate::Vec2;
 use serde::{Deserialize, Serialize};
@@ -33,7 +33,9 @@ impl SineDisturbance {
 /// Everything that is constant over one step.
 #[derive(Debug, Clone, Copy)]
 pub struct StepInputs<'a> {
-    pub params: &'a PlantParams,
+    /// Eq. (1)'s coefficients of the plant's parameters, computed once by the caller (they
+    /// change only with the parameters).
+    pub coef: &'a Coefficients,
     /// Held voltages (already saturated).
     pub u: Vec2,
     /// Held external disturbance input.
@@ -122,6 +124,10 @@ fn step_once(
 
 /// Number of equal substeps so that none exceeds `h_max` (at least one).
 pub fn substeps(h: f64, h_max: f64) -> u64 {
+    // The usual case, without the ceil (a library call on x86-64 without SSE4.1): it is 1.
+    if h > 0.0 && h <= h_max {
+        return 1;
+    }
     let n = (h / h_max * (1.0 - 1e-12)).ceil();
     if n.is_finite() && n >= 1.0 {
         n as u64
@@ -141,10 +147,10 @@ pub fn advance(
 ) -> PlantState {
     let n = substeps(h, h_max);
     let dt = h / n as f64;
-    let k = Coefficients::of(inp.params);
+    let k = inp.coef;
     let mut state = *s;
     for i in 0..n {
-        state = step_once(method, inp, &k, t + i as f64 * dt, &state, dt, |_| inp.u);
+        state = step_once(method, inp, k, t + i as f64 * dt, &state, dt, |_| inp.u);
     }
     state
 }
@@ -167,7 +173,7 @@ pub fn advance_rig(
 ) -> (PlantState, Vec2, u32) {
     let n = substeps(h, h_max);
     let dt = h / n as f64;
-    let k = Coefficients::of(inp.params);
+    let k = inp.coef;
     let mut state = *s;
     let mut lag = *w;
     let mut hits = 0;
@@ -188,7 +194,7 @@ pub fn advance_rig(
             };
             act.effective(&w)
         };
-        state = step_once(method, inp, &k, t + i as f64 * dt, &state, dt, thrust);
+        state = step_once(method, inp, k, t + i as f64 * dt, &state, dt, thrust);
         lag = Actuator::lagged_by(&w0, &inp.u, &full);
         if stop.apply(&mut state) {
             hits += 1;
@@ -200,6 +206,7 @@ pub fn advance_rig(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plant::PlantParams;
 
     fn run(method: Method, h: f64, t_end: f64) -> PlantState {
         let p = PlantParams::NOMINAL;
@@ -214,7 +221,7 @@ mod tests {
             // Piecewise-constant voltages, as a controller would send them.
             let u = Vec2::new(0.3 + 0.2 * (3.0 * t).sin(), 3.1 + 0.5 * (2.0 * t).cos());
             let inp = StepInputs {
-                params: &p,
+                coef: &Coefficients::of(&p),
                 u,
                 d_ext: Vec2::zeros(),
                 d_int: &dist,
@@ -261,7 +268,7 @@ mod tests {
             omega: 2.5,
         };
         let inp = StepInputs {
-            params: &p,
+            coef: &Coefficients::of(&p),
             u: Vec2::new(0.8, 3.3),
             d_ext: Vec2::new(0.01, -0.02),
             d_int: &dist,
@@ -303,7 +310,7 @@ mod tests {
             for k in 0..100 {
                 let t = k as f64 * 0.01;
                 let inp = StepInputs {
-                    params: &p,
+                    coef: &Coefficients::of(&p),
                     u: Vec2::new(0.3 + 0.2 * (3.0 * t).sin(), 3.1 + 0.5 * (2.0 * t).cos()),
                     d_ext: Vec2::zeros(),
                     d_int: &dist,

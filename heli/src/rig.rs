@@ -57,6 +57,15 @@ impl Actuator {
         Ok(())
     }
 
+    /// The amplifier's output alone (what a step needs, inlined there).
+    #[inline]
+    pub fn clamped(&self, u: &Vec2) -> Vec2 {
+        Vec2::new(
+            u.x.clamp(-self.v_max.x, self.v_max.x),
+            u.y.clamp(-self.v_max.y, self.v_max.y),
+        )
+    }
+
     /// The amplifier: each axis clamped to its own limit; whether any was clamped.
     pub fn amplifier(&self, u: &Vec2) -> (Vec2, bool) {
         let c = Vec2::new(
@@ -68,7 +77,8 @@ impl Actuator {
 
     /// Whether the thrust is anything but the clamped voltage itself.
     pub fn has_dynamics(&self) -> bool {
-        self.tau != Vec2::zeros() || self.dead_band != Vec2::zeros()
+        // Four comparisons, not nalgebra's element iterators: this runs every step.
+        self.tau.x != 0.0 || self.tau.y != 0.0 || self.dead_band.x != 0.0 || self.dead_band.y != 0.0
     }
 
     /// The lag state `dt` after it was `w0`, with the amplifier output `u` held: the exact
@@ -345,7 +355,8 @@ impl Noise {
     }
 
     pub fn is_off(&self) -> bool {
-        self.std == [0.0; 4]
+        let [a, b, c, d] = self.std;
+        a == 0.0 && b == 0.0 && c == 0.0 && d == 0.0
     }
 
     /// Draw the sample for the next communication point. All four channels are always drawn, so

@@ -68,7 +68,8 @@ fn noise_std(v: &Values) -> [f64; 4] {
 }
 
 fn lag_state(v: &Values) -> Vec2 {
-    Vec2::new(v.r(vr::VP_LAG), v.r(vr::VY_LAG))
+    let [p, y] = v.block::<2>(vr::VP_LAG);
+    Vec2::new(p, y)
 }
 
 fn disturbance(v: &Values) -> SineDisturbance {
@@ -95,9 +96,10 @@ fn params(v: &Values) -> PlantParams {
 }
 
 fn state(v: &Values) -> PlantState {
+    let [theta, psi, dtheta, dpsi] = v.block::<4>(STEP_BLOCK);
     PlantState {
-        x: Vec2::new(v.r(vr::THETA), v.r(vr::PSI)),
-        dx: Vec2::new(v.r(vr::DTHETA), v.r(vr::DPSI)),
+        x: Vec2::new(theta, psi),
+        dx: Vec2::new(dtheta, dpsi),
     }
 }
 
@@ -115,8 +117,32 @@ fn write_state(v: &mut Values, s: &PlantState) {
     v.set_r(vr::DPSI, s.dx.y);
 }
 
+/// The first of the states theta, psi, dtheta, dpsi and the inputs Vp, Vy, d_theta, d_psi,
+/// which the step reads as one block (and the lag states after it, as another).
+const STEP_BLOCK: u32 = vr::THETA;
+const _: () = assert!(
+    vr::PSI == STEP_BLOCK + 1
+        && vr::DTHETA == STEP_BLOCK + 2
+        && vr::DPSI == STEP_BLOCK + 3
+        && vr::VP == STEP_BLOCK + 4
+        && vr::VY == STEP_BLOCK + 5
+        && vr::D_THETA == STEP_BLOCK + 6
+        && vr::D_PSI == STEP_BLOCK + 7
+        && vr::VY_LAG == vr::VP_LAG + 1
+        && vr::VY_APPLIED == vr::VP_APPLIED + 1
+        && vr::VY_THRUST == vr::VP_THRUST + 1
+        && vr::PSI_MEAS == vr::THETA_MEAS + 1
+        && vr::DTHETA_MEAS == vr::THETA_MEAS + 2
+        && vr::DPSI_MEAS == vr::THETA_MEAS + 3
+);
+
+fn finite(w: &Vec2) -> bool {
+    w.x.is_finite() && w.y.is_finite()
+}
+
 fn applied_voltages(v: &Values, act: &Actuator) -> Vec2 {
-    act.amplifier(&Vec2::new(v.r(vr::VP), v.r(vr::VY))).0
+    let [vp, vy] = v.block::<2>(vr::VP);
+    act.clamped(&Vec2::new(vp, vy))
 }
 
 impl Plant {
@@ -124,26 +150,33 @@ impl Plant {
     /// inputs (not from the outputs `calculate` stores), so that `calculate_derived` and the
     /// direct right-hand side `derivatives` give the same bits and need no `calculate` first.
     fn rates(&self, v: &Values, ctx: Ctx) -> Result<(Vec2, Vec2), String> {
-        // In initialization mode parameters may still change: read them, not the cache.
+        // In initialization mode parameters may still change: read them, not the cache (which
+        // is borrowed, not copied: this runs at every evaluation of the right-hand side).
+        let fresh;
         let (coef, dist, act) = if ctx.initializing {
-            (Coefficients::of(&params(v)), disturbance(v), actuator(v))
+            fresh = (Coefficients::of(&params(v)), disturbance(v), actuator(v));
+            (&fresh.0, &fresh.1, &fresh.2)
         } else {
-            (self.coef, self.dist, self.act)
+            (&self.coef, &self.dist, &self.act)
         };
-        let s = state(v);
+        let [theta, psi, dtheta, dpsi, _, _, d_theta, d_psi] = v.block::<8>(STEP_BLOCK);
+        let s = PlantState {
+            x: Vec2::new(theta, psi),
+            dx: Vec2::new(dtheta, dpsi),
+        };
         let w = lag_state(v);
-        let u_amp = applied_voltages(v, &act);
+        let u_amp = applied_voltages(v, act);
         let u = act.thrust(&w, &u_amp);
-        let d = Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)) + dist.at(ctx.time);
+        let d = Vec2::new(d_theta, d_psi) + dist.at(ctx.time);
         let a = coef.acceleration(&s.x, &s.dx, &u, &d);
-        if !a.iter().all(|x| x.is_finite()) {
+        if !finite(&a) {
             return Err(format!(
                 "eq. (1) gives a non-finite acceleration at t = {} (state {s:?}, voltages {u:?}, disturbance {d:?})",
                 ctx.time
             ));
         }
         let dw = act.lag_rate(&w, &u_amp);
-        if !dw.iter().all(|x| x.is_finite()) {
+        if !finite(&dw) {
             return Err(format!(
                 "the motor lag rates are not finite at t = {} (lag states {w:?}, voltages {u_amp:?})",
                 ctx.time
@@ -163,11 +196,7 @@ impl Plant {
                 *m += n;
             }
         }
-        let [a, b, c, d] = m;
-        v.set_r(vr::THETA_MEAS, a);
-        v.set_r(vr::PSI_MEAS, b);
-        v.set_r(vr::DTHETA_MEAS, c);
-        v.set_r(vr::DPSI_MEAS, d);
+        v.set_block(vr::THETA_MEAS, m);
     }
 }
 
@@ -304,20 +333,20 @@ impl FmuModel for Plant {
     const EVENT_INDICATORS: usize = md::EVENT_INDICATORS;
 
     fn calculate(&mut self, v: &mut Values, ctx: Ctx, _log: &mut Log) -> Result<(), String> {
+        let fresh;
         let act = if ctx.initializing {
             write_state(v, &initial_state(v));
             v.set_r(vr::VP_LAG, 0.0);
             v.set_r(vr::VY_LAG, 0.0);
-            actuator(v)
+            fresh = actuator(v);
+            &fresh
         } else {
-            self.act
+            &self.act
         };
-        let u = applied_voltages(v, &act);
+        let u = applied_voltages(v, act);
         let thrust = act.thrust(&lag_state(v), &u);
-        v.set_r(vr::VP_APPLIED, u.x);
-        v.set_r(vr::VY_APPLIED, u.y);
-        v.set_r(vr::VP_THRUST, thrust.x);
-        v.set_r(vr::VY_THRUST, thrust.y);
+        v.set_block(vr::VP_APPLIED, [u.x, u.y]);
+        v.set_block(vr::VP_THRUST, [thrust.x, thrust.y]);
         self.write_measurements(v);
         Ok(())
     }
@@ -335,11 +364,9 @@ impl FmuModel for Plant {
 
     fn derivatives(&self, v: &Values, ctx: Ctx, dx: &mut [f64]) -> Result<(), String> {
         let (a, dw) = self.rates(v, ctx)?;
-        for (o, x) in dx
-            .iter_mut()
-            .zip([v.r(vr::DTHETA), v.r(vr::DPSI), a.x, a.y, dw.x, dw.y])
-        {
-            *o = x;
+        let [_, _, dtheta, dpsi] = v.block::<4>(STEP_BLOCK);
+        if let Some(dx) = dx.get_mut(..6) {
+            dx.copy_from_slice(&[dtheta, dpsi, a.x, a.y, dw.x, dw.y]);
         }
         Ok(())
     }
@@ -421,17 +448,24 @@ impl FmuModel for Plant {
     const STEP_USES_CALCULATE: bool = false;
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _log: &mut Log) -> Result<(), String> {
+        // The states and the inputs, eight consecutive references (checked where `STEP_BLOCK`
+        // is defined), in one read.
+        let [theta, psi, dtheta, dpsi, vp, vy, d_theta, d_psi] = v.block::<8>(STEP_BLOCK);
         let inputs = StepInputs {
-            params: &self.params,
-            u: applied_voltages(v, &self.act),
-            d_ext: Vec2::new(v.r(vr::D_THETA), v.r(vr::D_PSI)),
+            coef: &self.coef,
+            u: self.act.clamped(&Vec2::new(vp, vy)),
+            d_ext: Vec2::new(d_theta, d_psi),
             d_int: &self.dist,
         };
-        let s = state(v);
-        // The paper's plant takes the path it always took; the rig's only when it is asked for.
+        let s = PlantState {
+            x: Vec2::new(theta, psi),
+            dx: Vec2::new(dtheta, dpsi),
+        };
+        // The paper's plant takes the path it always took; the rig's only when it is asked for
+        // (without it the lag states stay as they are: the thrust is the clamped voltage).
         let (next, lag, hits) = if self.act.has_dynamics() || self.stop.enabled {
             let w = lag_state(v);
-            advance_rig(
+            let (next, lag, hits) = advance_rig(
                 self.method,
                 &inputs,
                 &self.act,
@@ -441,25 +475,20 @@ impl FmuModel for Plant {
                 &w,
                 h,
                 self.h_max,
-            )
+            );
+            (next, Some(lag), hits)
         } else {
-            let next = advance(self.method, &inputs, t, &s, h, self.h_max);
-            (next, lag_state(v), 0)
+            (advance(self.method, &inputs, t, &s, h, self.h_max), None, 0)
         };
-        if !next
-            .x
-            .iter()
-            .chain(next.dx.iter())
-            .chain(lag.iter())
-            .all(|x| x.is_finite())
-        {
+        if !(finite(&next.x) && finite(&next.dx) && lag.as_ref().map_or(true, finite)) {
             return Err(format!(
                 "the plant state became non-finite (inputs {inputs:?}); state kept at t = {t}"
             ));
         }
-        write_state(v, &next);
-        v.set_r(vr::VP_LAG, lag.x);
-        v.set_r(vr::VY_LAG, lag.y);
+        v.set_block(STEP_BLOCK, [next.x.x, next.x.y, next.dx.x, next.dx.y]);
+        if let Some(lag) = lag {
+            v.set_block(vr::VP_LAG, [lag.x, lag.y]);
+        }
         if hits > 0 {
             self.stop_hits = self
                 .stop_hits
