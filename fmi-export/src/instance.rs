@@ -620,7 +620,8 @@ impl<M: FmuModel> Instance<M> {
         // Importers accumulate rounding (2.950000000003 for 2.95): accept a relative 1e-9.
         // A NaN or infinite point fails the comparison (the FMU's time is always finite).
         let tol = 1e-9 * now.abs().max(h).max(1.0);
-        if !((t - now).abs() <= tol) {
+        let close = (t - now).abs() <= tol;
+        if !close {
             return Err(bad_point(t, now));
         }
         if let Some(stop) = self
@@ -1239,7 +1240,9 @@ fn states_end(states: &[u32]) -> usize {
 
 #[cold]
 fn bad_step_size(h: f64) -> Fail {
-    Fail::refuse(format!("communicationStepSize = {h} must be finite and > 0"))
+    Fail::refuse(format!(
+        "communicationStepSize = {h} must be finite and > 0"
+    ))
 }
 
 #[cold]
