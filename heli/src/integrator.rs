@@ -21,8 +21,13 @@ pub struct SineDisturbance {
 }
 
 impl SineDisturbance {
+    /// Whether it is off (both amplitudes zero): then it does not depend on time.
+    pub fn is_zero(&self) -> bool {
+        self.amp.x == 0.0 && self.amp.y == 0.0
+    }
+
     pub fn at(&self, t: f64) -> Vec2 {
-        if self.amp == Vec2::zeros() {
+        if self.is_zero() {
             // The common case (no disturbance): no trigonometry in the integrator's inner loop.
             return Vec2::zeros();
         }
@@ -106,13 +111,19 @@ fn step_once(
             }
         }
         Method::Rk4 => {
-            // The two middle stages share their time: three disturbance evaluations, not four.
-            let d_mid = inp.d(t + 0.5 * h);
+            // The two middle stages share their time: three disturbance evaluations, not four;
+            // without the sine, one (the same bits `d` gives at every time).
+            let (d_start, d_mid, d_end) = if inp.d_int.is_zero() {
+                let d = inp.d_ext + Vec2::zeros();
+                (d, d, d)
+            } else {
+                (inp.d(t), inp.d(t + 0.5 * h), inp.d(t + h))
+            };
             let u_mid = u(0.5 * h);
-            let k1 = inp.derivative(k, &u(0.0), &inp.d(t), s);
+            let k1 = inp.derivative(k, &u(0.0), &d_start, s);
             let k2 = inp.derivative(k, &u_mid, &d_mid, &axpy(s, 0.5 * h, &k1));
             let k3 = inp.derivative(k, &u_mid, &d_mid, &axpy(s, 0.5 * h, &k2));
-            let k4 = inp.derivative(k, &u(h), &inp.d(t + h), &axpy(s, h, &k3));
+            let k4 = inp.derivative(k, &u(h), &d_end, &axpy(s, h, &k3));
             let w = h / 6.0;
             PlantState {
                 x: s.x + (k1.x + (k2.x + k3.x) * 2.0 + k4.x) * w,
