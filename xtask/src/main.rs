@@ -742,9 +742,7 @@ fn test(pytest_args: &[String]) -> Res {
             ]))
         })?;
         st.run("build and package the FMUs", fmus)?;
-        st.run("build the native runner", || {
-            run(cargo().args(["build", "--release", "-p", "heli-cosim"]))
-        })?;
+        st.run("build the native runner", build_native_runner)?;
         st.run("Rust tests (cargo test --workspace)", || {
             let (status, text) = run_tee(cargo().args(["test", "--workspace", "--quiet"]))?;
             counts.add_cargo(&text);
@@ -951,13 +949,26 @@ fn instructions_per_step() -> Res<Option<(f64, f64)>> {
     Ok(Some((per("loop")?, per("floor")?)))
 }
 
+/// `heli-cosim`, built together with the Python extension's crate: alone, cargo would resolve
+/// the shared dependencies' features without PyO3's and compile some 36 crates a second time
+/// (about 54 s cold on 2 cores); together they resolve as the set-up's maturin build did, and
+/// only the runner and the extension's last crates build (about 26 s).
+fn build_native_runner() -> Res {
+    run(cargo().args([
+        "build",
+        "--release",
+        "-p",
+        "heli-cosim",
+        "-p",
+        "heli2dof-native",
+    ]))
+}
+
 fn bench(reps: u32) -> Res {
     let mut st = Stages::new();
     st.run("set-up", || setup(true))?;
     st.run("build and package the FMUs", fmus)?;
-    st.run("build the native runner", || {
-        run(cargo().args(["build", "--release", "-p", "heli-cosim"]))
-    })?;
+    st.run("build the native runner", build_native_runner)?;
     std::fs::create_dir_all(root().join("target/bench")).map_err(|e| e.to_string())?;
     let reps = reps.to_string();
     let native = st.run("native runner suites", || {
