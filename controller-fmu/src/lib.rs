@@ -867,6 +867,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_generated_table_is_consistent() {
+        assert_eq!(
+            fmi_export::vars::table_errors(md::VARIABLES),
+            Vec::<String>::new()
+        );
+    }
+
+    #[test]
     fn start_values_are_the_papers_gains() {
         let v = Values::from_start(md::VARIABLES);
         let cfg = config(&v).unwrap();

@@ -231,3 +231,141 @@ pub struct Dependency3 {
     pub unknown: u32,
     pub knowns: Option<&'static [(u32, u8)]>,
 }
+
+/// What is inconsistent in a generated table: `fast` against the fields it is computed from,
+/// `lo`/`hi` against the declared bounds, a reference out of its place. Empty when all is well
+/// (each FMU crate's tests hold its own table to it).
+pub fn table_errors(vars: &[VarInfo]) -> Vec<String> {
+    let mut errors = Vec::new();
+    for (i, v) in vars.iter().enumerate() {
+        let real = v.ty == VarType::Real;
+        let want_states = if real { v.settable_in } else { 0 };
+        let checks = [
+            ("position", v.vr as usize == i),
+            ("REAL", (v.fast & fast::REAL != 0) == real),
+            (
+                "PLAIN_REAL",
+                (v.fast & fast::PLAIN_REAL != 0) == (real && !v.lazy),
+            ),
+            (
+                "PARAMETER",
+                (v.fast & fast::PARAMETER != 0) == (v.causality == Causality::Parameter),
+            ),
+            (
+                "SCALAR_FLOAT64",
+                (v.fast & fast::SCALAR_FLOAT64 != 0) == (v.len3 == 1 && v.ty3 == VarType3::Float64),
+            ),
+            ("states", v.fast & 0xffff == want_states),
+            ("lo", v.lo == v.min.max(f64::MIN) && v.lo.is_finite()),
+            ("hi", v.hi == v.max.min(f64::MAX) && v.hi.is_finite()),
+        ];
+        for (what, ok) in checks {
+            if !ok {
+                errors.push(format!("{} (vr {}): {what}", v.name, v.vr));
+            }
+        }
+    }
+    errors
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values() -> Values {
+        Values {
+            real: vec![1.0, 2.0, 3.0, 4.0],
+            int: vec![0; 4],
+            boolean: vec![false; 4],
+        }
+    }
+
+    #[test]
+    fn a_block_reads_and_writes_consecutive_reals() {
+        let mut v = values();
+        assert_eq!(v.block::<2>(1), [2.0, 3.0]);
+        v.set_block(2, [30.0, 40.0]);
+        assert_eq!(v.real, [1.0, 2.0, 30.0, 40.0]);
+    }
+
+    #[test]
+    fn a_block_outside_the_table_reads_zeros_and_writes_nothing() {
+        let mut v = values();
+        assert_eq!(v.block::<2>(3), [0.0, 0.0]);
+        assert_eq!(v.block::<1>(u32::MAX), [0.0]);
+        v.set_block(3, [9.0, 9.0]);
+        v.set_block(u32::MAX, [9.0]);
+        assert_eq!(v, values());
+    }
+
+    #[test]
+    fn the_table_check_finds_a_wrong_entry() {
+        let (ty, caus, var) = (VarType::Real, Causality::Input, Variability::Continuous);
+        let good = VarInfo {
+            name: "u",
+            vr: 0,
+            ty,
+            causality: caus,
+            variability: var,
+            start: Some(0.0),
+            min: f64::NEG_INFINITY,
+            max: 24.0,
+            lo: f64::MIN,
+            hi: 24.0,
+            settable_in: settable_mask(caus, var),
+            nominal: 1.0,
+            len3: 1,
+            ty3: VarType3::Float64,
+            lazy: false,
+            fast: fast_flags(ty, caus, var, false, 1, VarType3::Float64),
+        };
+        assert!(table_errors(&[good]).is_empty());
+        let infinite_lo = VarInfo {
+            lo: f64::NEG_INFINITY,
+            ..good
+        };
+        assert_eq!(table_errors(&[infinite_lo]), ["u (vr 0): lo"]);
+        let lazy = VarInfo { lazy: true, ..good };
+        assert_eq!(table_errors(&[lazy]), ["u (vr 0): PLAIN_REAL"]);
+        let misplaced = VarInfo { vr: 3, ..good };
+        assert_eq!(table_errors(&[misplaced]), ["u (vr 3): position"]);
+    }
+
+    #[test]
+    fn fast_flags_mark_what_the_success_paths_ask() {
+        use crate::state::State;
+        let input = fast_flags(
+            VarType::Real,
+            Causality::Input,
+            Variability::Continuous,
+            false,
+            1,
+            VarType3::Float64,
+        );
+        assert_ne!(input & State::StepComplete.bit(), 0);
+        assert_ne!(input & fast::PLAIN_REAL, 0);
+        assert_ne!(input & fast::SCALAR_FLOAT64, 0);
+        assert_eq!(input & fast::PARAMETER, 0);
+        let derivative = fast_flags(
+            VarType::Real,
+            Causality::Local,
+            Variability::Continuous,
+            true,
+            1,
+            VarType3::Float64,
+        );
+        assert_eq!(derivative & (fast::PLAIN_REAL | 0xffff), 0);
+        assert_ne!(derivative & fast::REAL, 0);
+        // An Integer parameter is settable, but never through the Real setters' fast path.
+        let integer = fast_flags(
+            VarType::Integer,
+            Causality::Parameter,
+            Variability::Fixed,
+            false,
+            1,
+            VarType3::Int32,
+        );
+        assert_eq!(integer & (0xffff | fast::REAL | fast::SCALAR_FLOAT64), 0);
+        assert_ne!(integer & fast::PARAMETER, 0);
+    }
+}

@@ -509,6 +509,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_generated_table_is_consistent() {
+        assert_eq!(
+            fmi_export::vars::table_errors(md::VARIABLES),
+            Vec::<String>::new()
+        );
+    }
+
+    #[test]
     fn layer_categories_are_declared() {
         for c in [
             "logEvents",
