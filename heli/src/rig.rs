@@ -255,6 +255,11 @@ impl Encoder {
         Vec2::new(q(self.counts[0]), q(self.counts[1]))
     }
 
+    /// Whether both angles are read exactly (no counts).
+    pub fn is_exact(&self) -> bool {
+        self.counts[0] <= 0 && self.counts[1] <= 0
+    }
+
     pub fn read(&self, x: &Vec2) -> Vec2 {
         let q = self.resolution();
         let one = |x: f64, o: f64, q: f64| {

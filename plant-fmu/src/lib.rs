@@ -344,6 +344,15 @@ impl FmuModel for Plant {
             &self.act
         };
         let u = applied_voltages(v, act);
+        if !act.has_dynamics() && self.encoder.is_exact() && self.noise.is_off() {
+            // The paper's plant: the thrust is the applied voltage and the readings are the
+            // states, to the bit, without computing them.
+            let s = v.block::<4>(STEP_BLOCK);
+            v.set_block(vr::VP_APPLIED, [u.x, u.y]);
+            v.set_block(vr::VP_THRUST, [u.x, u.y]);
+            v.set_block(vr::THETA_MEAS, s);
+            return Ok(());
+        }
         let thrust = act.thrust(&lag_state(v), &u);
         v.set_block(vr::VP_APPLIED, [u.x, u.y]);
         v.set_block(vr::VP_THRUST, [thrust.x, thrust.y]);
