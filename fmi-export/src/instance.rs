@@ -547,7 +547,9 @@ impl<M: FmuModel> Instance<M> {
     }
 
     /// `set_reals` when some value fails its checks: the same checks one at a time, so that
-    /// the refusal names the first reference and the reason.
+    /// the refusal names the first reference and the reason. (With a table that passes
+    /// `vars::table_errors` both paths accept the same calls, so the writes below only serve
+    /// as the safe answer should they ever disagree.)
     #[cold]
     #[inline(never)]
     fn set_reals_checked<const SCALAR3: bool>(&mut self, vrs: &[u32], vals: &[f64]) -> Res<bool> {

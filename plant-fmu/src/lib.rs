@@ -111,10 +111,18 @@ fn initial_state(v: &Values) -> PlantState {
 }
 
 fn write_state(v: &mut Values, s: &PlantState) {
-    v.set_r(vr::THETA, s.x.x);
-    v.set_r(vr::PSI, s.x.y);
-    v.set_r(vr::DTHETA, s.dx.x);
-    v.set_r(vr::DPSI, s.dx.y);
+    v.set_block(STEP_BLOCK, [s.x.x, s.x.y, s.dx.x, s.dx.y]);
+}
+
+/// The states, the voltage inputs and the external disturbance inputs, in one read of the
+/// eight consecutive references from `STEP_BLOCK`.
+fn state_and_inputs(v: &Values) -> (PlantState, Vec2, Vec2) {
+    let [theta, psi, dtheta, dpsi, vp, vy, d_theta, d_psi] = v.block::<8>(STEP_BLOCK);
+    let s = PlantState {
+        x: Vec2::new(theta, psi),
+        dx: Vec2::new(dtheta, dpsi),
+    };
+    (s, Vec2::new(vp, vy), Vec2::new(d_theta, d_psi))
 }
 
 /// The first of the states theta, psi, dtheta, dpsi and the inputs Vp, Vy, d_theta, d_psi,
@@ -159,15 +167,11 @@ impl Plant {
         } else {
             (&self.coef, &self.dist, &self.act)
         };
-        let [theta, psi, dtheta, dpsi, _, _, d_theta, d_psi] = v.block::<8>(STEP_BLOCK);
-        let s = PlantState {
-            x: Vec2::new(theta, psi),
-            dx: Vec2::new(dtheta, dpsi),
-        };
+        let (s, u_raw, d_ext) = state_and_inputs(v);
         let w = lag_state(v);
-        let u_amp = applied_voltages(v, act);
+        let u_amp = act.clamped(&u_raw);
         let u = act.thrust(&w, &u_amp);
-        let d = Vec2::new(d_theta, d_psi) + dist.at(ctx.time);
+        let d = d_ext + dist.at(ctx.time);
         let a = coef.acceleration(&s.x, &s.dx, &u, &d);
         if !finite(&a) {
             return Err(format!(
@@ -457,18 +461,12 @@ impl FmuModel for Plant {
     const STEP_USES_CALCULATE: bool = false;
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _log: &mut Log) -> Result<(), String> {
-        // The states and the inputs, eight consecutive references (checked where `STEP_BLOCK`
-        // is defined), in one read.
-        let [theta, psi, dtheta, dpsi, vp, vy, d_theta, d_psi] = v.block::<8>(STEP_BLOCK);
+        let (s, u_raw, d_ext) = state_and_inputs(v);
         let inputs = StepInputs {
             coef: &self.coef,
-            u: self.act.clamped(&Vec2::new(vp, vy)),
-            d_ext: Vec2::new(d_theta, d_psi),
+            u: self.act.clamped(&u_raw),
+            d_ext,
             d_int: &self.dist,
-        };
-        let s = PlantState {
-            x: Vec2::new(theta, psi),
-            dx: Vec2::new(dtheta, dpsi),
         };
         // The paper's plant takes the path it always took; the rig's only when it is asked for
         // (without it the lag states stay as they are: the thrust is the clamped voltage).
@@ -494,7 +492,7 @@ impl FmuModel for Plant {
                 "the plant state became non-finite (inputs {inputs:?}); state kept at t = {t}"
             ));
         }
-        v.set_block(STEP_BLOCK, [next.x.x, next.x.y, next.dx.x, next.dx.y]);
+        write_state(v, &next);
         if let Some(lag) = lag {
             v.set_block(vr::VP_LAG, [lag.x, lag.y]);
         }
