@@ -26,7 +26,10 @@ The rules, and how they are met:
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -110,8 +113,53 @@ def host_outputs(h: hostmod.Host, fmu_path: Path, in_names: list[str], inp: np.n
     return np.array([[hostmod.unreal(w) for w in ln.split()[2:]] for ln in got if ln.startswith("get ")])
 
 
+def cache_key(fmu_dir: Path) -> str:
+    """What the set is made of: the two FMUs, this module and the C host. Nothing a job sets
+    enters it (it runs the FMUs at their defaults)."""
+    h = hashlib.sha256()
+    for f in (Path(__file__), hostmod.SOURCE, fmu_dir / f"{PLANT_ID}.fmu", fmu_dir / f"{CONTROLLER_ID}.fmu"):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class _Folder:
+    """`Staging.path` into a plain folder: where the set is recorded before it is kept."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    def path(self, name: str) -> Path:
+        p = self.root / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        return p
+
+
 def write(st: Staging, fmu_dir: Path) -> None:
-    """The sets for both FMUs and both platforms under `crosscheck/` of the staging folder."""
+    """The sets for both FMUs and both platforms under `crosscheck/` of the staging folder.
+
+    The set is a function of the FMUs alone, and recording it (wine's start included) takes
+    seconds: it is recorded once per build of the FMUs into the hosts' work folder, under a name
+    made of what it depends on (`cache_key`), and copied into every job from there."""
+    work = hostmod.work_dir()
+    kept = work / f"crosscheck-{cache_key(fmu_dir)}"
+    if not kept.is_dir():
+        work.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=work, prefix=".crosscheck-"))
+        try:
+            record(_Folder(tmp), fmu_dir)
+            os.rename(tmp, kept)
+        except OSError:
+            if not kept.is_dir():  # not a job beside this one that kept its own first
+                raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    for f in sorted(kept.rglob("*")):
+        if f.is_file():
+            shutil.copyfile(f, st.path(str(f.relative_to(kept))))
+
+
+def record(st: Staging | _Folder, fmu_dir: Path) -> None:
+    """Record both FMUs' sets, for both platforms, under `crosscheck/` of `st`."""
     h = hostmod.Host(hostmod.build(hostmod.work_dir()), hostmod.work_dir() / "wineprefix")
     r = defaults_run(fmu_dir)
     c = r.columns
