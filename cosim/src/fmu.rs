@@ -128,18 +128,25 @@ pub struct Slave<'a> {
     pub time: f64,
 }
 
+/// A failed call's message, out of line: the coupling loop's calls then carry no formatting.
+#[cold]
+#[inline(never)]
+fn failed(slave: &Slave<'_>, call: &str, e: &dyn std::fmt::Debug) -> String {
+    format!(
+        "{} ({}): {call} failed at t = {}: {e:?}{}",
+        slave.fmu.id,
+        slave.inst.name(),
+        slave.time,
+        take_log()
+    )
+}
+
 macro_rules! check {
     ($self:ident, $call:literal, $e:expr) => {
-        $e.map(|_| ()).map_err(|e| {
-            format!(
-                "{} ({}): {} failed at t = {}: {e:?}{}",
-                $self.fmu.id,
-                $self.inst.name(),
-                $call,
-                $self.time,
-                take_log()
-            )
-        })
+        match $e {
+            Ok(_) => Ok(()),
+            Err(e) => Err(failed($self, $call, &e)),
+        }
     };
 }
 
@@ -175,22 +182,28 @@ impl Slave<'_> {
         )
     }
 
+    // Inlined into the coupling loops: the call is then the FMU's own and the status check.
+    #[inline]
     pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), String> {
         check!(self, "fmi2GetReal", self.inst.get_real(vrs, out))
     }
 
+    #[inline]
     pub fn set_real(&mut self, vrs: &[u32], vals: &[f64]) -> Result<(), String> {
         check!(self, "fmi2SetReal", self.inst.set_real(vrs, vals))
     }
 
+    #[inline]
     pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<(), String> {
         check!(self, "fmi2GetInteger", self.inst.get_integer(vrs, out))
     }
 
+    #[inline]
     pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<(), String> {
         check!(self, "fmi2GetBoolean", self.inst.get_boolean(vrs, out))
     }
 
+    #[inline]
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), String> {
         self.time = t;
         check!(self, "fmi2DoStep", self.inst.do_step(t, h, true))
