@@ -4,7 +4,7 @@
 
 use clap::{Parser, Subcommand};
 use sha2::{Digest, Sha256};
-use std::io::{BufRead as _, BufReader, Write as _};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
 use std::time::Instant;
@@ -223,27 +223,120 @@ fn run(cmd: &mut Command) -> Res {
     }
 }
 
-/// Run a command, echoing its standard output line by line as it comes (to stderr, so that
-/// progress shows), and return that output.
+/// Where a set-up step's commands write: the terminal, or a log file when the step runs beside
+/// another stage, so that two commands' lines do not interleave.
+enum Out {
+    Terminal,
+    Log(PathBuf),
+}
+
+fn run_to(cmd: &mut Command, out: &Out) -> Res {
+    let Out::Log(path) = out else {
+        return run(cmd);
+    };
+    let open = || {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    };
+    eprintln!(
+        "xtask: running {} (in the background, output in {})",
+        shown(cmd),
+        path.display()
+    );
+    let st = cmd
+        .stdout(open()?)
+        .stderr(open()?)
+        .status()
+        .map_err(|e| Failure::Msg(format!("cannot start {}: {e}", shown(cmd))))?;
+    if st.success() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    let tail = lines
+        .get(lines.len().saturating_sub(20)..)
+        .unwrap_or_default();
+    Err(format!(
+        "`{}` failed with {st}; the last lines of {}:\n{}",
+        shown(cmd),
+        path.display(),
+        tail.join("\n")
+    )
+    .into())
+}
+
+/// Run a command, echoing its standard output as it comes (to stderr, so that progress shows:
+/// pytest's dots as each test ends, not a line at a time), and return that output. While the
+/// command says nothing for a minute (pytest's long files), a line says how long it has run.
 fn run_tee(cmd: &mut Command) -> Res<(std::process::ExitStatus, String)> {
+    use std::io::Read as _;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     eprintln!("xtask: running {}", shown(cmd));
     let mut child = cmd
         .stdout(Stdio::piped())
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", shown(cmd)))?;
-    let mut text = String::new();
-    if let Some(out) = child.stdout.take() {
-        for line in BufReader::new(out).lines() {
-            let line = line.map_err(|e| e.to_string())?;
-            if !is_noise(&line) {
-                eprintln!("{line}");
+    let t0 = Instant::now();
+    let last = AtomicU64::new(0);
+    let done = AtomicBool::new(false);
+    let mut bytes = Vec::new();
+    let read = std::thread::scope(|s| {
+        s.spawn(|| {
+            let mut quiet_since = 0;
+            while !done.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(250));
+                let now = t0.elapsed().as_secs();
+                let said = last.load(Ordering::Relaxed).max(quiet_since);
+                if now >= said + 60 {
+                    eprintln!("\nxtask: still running after {}", clock(now as f64));
+                    quiet_since = now;
+                }
             }
-            text.push_str(&line);
-            text.push('\n');
-        }
-    }
+        });
+        let r = (|| -> Res {
+            let Some(mut out) = child.stdout.take() else {
+                return Ok(());
+            };
+            let mut buf = [0u8; 4096];
+            let mut line = Vec::new();
+            loop {
+                let n = out.read(&mut buf).map_err(|e| e.to_string())?;
+                let Some(chunk) = buf.get(..n).filter(|c| !c.is_empty()) else {
+                    break;
+                };
+                last.store(t0.elapsed().as_secs(), Ordering::Relaxed);
+                bytes.extend_from_slice(chunk);
+                // Whole lines are held back until they end, so that noise lines can be dropped;
+                // what is left of a line (progress dots) goes out at once.
+                line.extend_from_slice(chunk);
+                let mut err = std::io::stderr().lock();
+                while let Some(end) = line.iter().position(|&b| b == b'\n') {
+                    let text: Vec<u8> = line.drain(..=end).collect();
+                    if !is_noise(&String::from_utf8_lossy(&text)) {
+                        let _ = err.write_all(&text);
+                    }
+                }
+                if line
+                    .iter()
+                    .all(|&b| b == b'.' || b == b's' || b == b'F' || b == b'E')
+                {
+                    let _ = err.write_all(&line);
+                    line.clear();
+                }
+                let _ = err.flush();
+            }
+            let _ = std::io::stderr().write_all(&line);
+            Ok(())
+        })();
+        done.store(true, Ordering::Relaxed);
+        r
+    });
+    read?;
     let st = child.wait().map_err(|e| e.to_string())?;
-    Ok((st, text))
+    Ok((st, String::from_utf8_lossy(&bytes).into_owned()))
 }
 
 /// cargo test's lines for test binaries with no tests (doc-test harnesses of crates without doc
@@ -266,7 +359,7 @@ fn cargo() -> Command {
     c
 }
 
-fn ensure_debian_packages(pkgs: &[&str]) -> Res {
+fn ensure_debian_packages(pkgs: &[&str], out: &Out) -> Res {
     let missing: Vec<&str> = pkgs
         .iter()
         .copied()
@@ -301,7 +394,7 @@ fn ensure_debian_packages(pkgs: &[&str]) -> Res {
             c.arg("apt-get");
         }
         c.args(args).env("DEBIAN_FRONTEND", "noninteractive");
-        run(&mut c)
+        run_to(&mut c, out)
     };
     apt(&["update", "-qq"])?;
     let mut args = vec!["install", "-y", "-qq", "--no-install-recommends"];
@@ -313,23 +406,8 @@ fn venv_python() -> PathBuf {
     root().join(".venv/bin/python")
 }
 
-/// Create `.venv`, install the pinned requirements and the heli2dof package (editable), unless
-/// the stamp says this exact requirements file and package metadata are installed.
-fn ensure_venv() -> Res {
-    let req = root().join("python/requirements.txt");
-    let project = root().join("python/pyproject.toml");
-    let mut h = Sha256::new();
-    for f in [&req, &project] {
-        h.update(std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?);
-    }
-    let want = format!("{:x}", h.finalize());
-    let stamp = root().join(".venv/.requirements.sha256");
-    if venv_python().exists()
-        && std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
-    {
-        eprintln!("xtask: .venv up to date (python/requirements.txt, heli2dof package)");
-        return Ok(());
-    }
+/// Create `.venv`'s interpreter if there is none (the pinned packages are `ensure_venv`'s).
+fn create_venv() -> Res {
     if !venv_python().exists() {
         let py = ["python3.11", "python3"]
             .into_iter()
@@ -347,12 +425,33 @@ fn ensure_venv() -> Res {
         .is_err()
         {
             // Debian's python3 needs python3-venv for ensurepip.
-            ensure_debian_packages(&["python3-venv"])?;
+            ensure_debian_packages(&["python3-venv"], &Out::Terminal)?;
             run(Command::new(py)
                 .args(["-m", "venv", "--clear"])
                 .arg(root().join(".venv")))?;
         }
     }
+    Ok(())
+}
+
+/// Create `.venv`, install the pinned requirements and the heli2dof package (editable), unless
+/// the stamp says this exact requirements file and package metadata are installed.
+fn ensure_venv(out: &Out) -> Res {
+    let req = root().join("python/requirements.txt");
+    let project = root().join("python/pyproject.toml");
+    let mut h = Sha256::new();
+    for f in [&req, &project] {
+        h.update(std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?);
+    }
+    let want = format!("{:x}", h.finalize());
+    let stamp = root().join(".venv/.requirements.sha256");
+    if venv_python().exists()
+        && std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
+    {
+        eprintln!("xtask: .venv up to date (python/requirements.txt, heli2dof package)");
+        return Ok(());
+    }
+    create_venv()?;
     let n = std::fs::read_to_string(&req)
         .unwrap_or_default()
         .lines()
@@ -362,16 +461,19 @@ fn ensure_venv() -> Res {
         "xtask: installing {n} pinned Python packages into .venv (a minute or two the first time)"
     );
     let pip = |args: &[&str]| {
-        run(Command::new(venv_python())
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--disable-pip-version-check",
-                "--progress-bar",
-                "off",
-            ])
-            .args(args))
+        run_to(
+            Command::new(venv_python())
+                .args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--disable-pip-version-check",
+                    "--progress-bar",
+                    "off",
+                ])
+                .args(args),
+            out,
+        )
     };
     pip(&["-r", &req.to_string_lossy()])?;
     eprintln!("xtask: installing the heli2dof package (editable) into .venv");
@@ -460,15 +562,69 @@ fn build_lock(what: &str) -> Res<std::fs::File> {
 fn setup(with_test_tools: bool) -> Res {
     let _lock = build_lock("set-up")?;
     if with_test_tools {
-        ensure_debian_packages(&DEBIAN_FOR_TESTS)?;
+        ensure_debian_packages(&DEBIAN_FOR_TESTS, &Out::Terminal)?;
     }
     // Another distribution has no such packages: say so and go on; the FMU build then says
     // what the Windows binaries lack.
-    if let Err(Failure::Msg(e)) = ensure_debian_packages(&msrv::DEBIAN_PACKAGES) {
+    if let Err(Failure::Msg(e)) = ensure_debian_packages(&msrv::DEBIAN_PACKAGES, &Out::Terminal) {
         eprintln!("xtask: the Windows toolchain could not be installed: {e}");
     }
-    ensure_venv()?;
+    ensure_venv(&Out::Terminal)?;
     ensure_native_extension()
+}
+
+/// The test suite's set-up, running beside its first stages: the Debian packages and the
+/// pinned Python packages mostly wait on downloads and on one core, while the FMUs' Linux
+/// build and clippy use the cores.
+struct Background {
+    /// The Debian packages' outcome, sent as soon as apt is done (clippy needs libclang).
+    debian: std::sync::mpsc::Receiver<Res>,
+    handle: Option<std::thread::JoinHandle<Res>>,
+}
+
+impl Background {
+    /// Every Debian package of `setup(true)` in one apt call, then `.venv`'s packages; the
+    /// commands' output goes to target/xtask-setup.log. `.venv`'s interpreter is made first, in
+    /// the foreground: every cargo command passes it to PyO3 (see `cargo()`).
+    fn start() -> Res<Self> {
+        create_venv()?;
+        let log = root().join("target/xtask-setup.log");
+        std::fs::write(&log, b"").map_err(|e| format!("{}: {e}", log.display()))?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let out = Out::Log(log);
+            let mut pkgs = DEBIAN_FOR_TESTS.to_vec();
+            pkgs.extend(msrv::DEBIAN_PACKAGES);
+            let debian = ensure_debian_packages(&pkgs, &out);
+            let ok = debian.is_ok();
+            let _ = tx.send(debian);
+            if ok {
+                ensure_venv(&out)
+            } else {
+                Err("the Debian packages failed (see above)".into())
+            }
+        });
+        Ok(Self {
+            debian: rx,
+            handle: Some(handle),
+        })
+    }
+
+    fn debian(&self) -> Res {
+        self.debian
+            .recv()
+            .unwrap_or_else(|_| Err("the set-up's thread stopped before apt was done".into()))
+    }
+
+    /// Wait for all of it; a second call returns at once.
+    fn join(&mut self) -> Res {
+        match self.handle.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err("the set-up's thread panicked".into())),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Write `bytes` to `path` through a temporary file of this process and a rename: no
@@ -627,16 +783,25 @@ fn chosen_platforms(asked: Option<&[Platform]>, required: bool) -> Res<Vec<Platf
 
 fn fmus_for(platforms: &[Platform]) -> Res {
     let _lock = build_lock("build and package the FMUs")?;
+    package_fmus(platforms)
+}
+
+fn build_linux_fmus() -> Res {
+    let mut c = cargo();
+    c.args(["build", "--release"]);
+    for (krate, _) in FMUS {
+        c.args(["-p", krate]);
+    }
+    run(&mut c)
+}
+
+/// Build the FMUs for `platforms` and package them; the caller holds the build lock.
+fn package_fmus(platforms: &[Platform]) -> Res {
     let mut built = Vec::new();
     for p in platforms {
         match p {
             Platform::Linux => {
-                let mut c = cargo();
-                c.args(["build", "--release"]);
-                for (krate, _) in FMUS {
-                    c.args(["-p", krate]);
-                }
-                run(&mut c)?;
+                build_linux_fmus()?;
                 built.push((*p, root().join("target/release")));
             }
             Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS)?)),
@@ -723,14 +888,19 @@ impl Counts {
 fn test(pytest_args: &[String]) -> Res {
     let mut st = Stages::new();
     let mut counts = Counts::default();
-    let total_stages = 8;
+    let total_stages = 11;
+    let mut bg: Option<Background> = None;
     let r = (|| -> Res {
-        st.run("set-up (Debian packages, .venv, heli2dof_native)", || {
-            setup(true)
-        })?;
+        let lock = build_lock("set-up")?;
+        let b = bg.insert(st.run(
+            "start the set-up in the background: Debian packages, .venv (it runs beside stages 2-5)",
+            Background::start,
+        )?);
         st.run("cargo fmt --check", || {
             run(cargo().args(["fmt", "--all", "--", "--check"]))
         })?;
+        st.run("build the FMUs' Linux binaries", build_linux_fmus)?;
+        st.run("wait for the Debian packages", || b.debian())?;
         st.run("cargo clippy -D warnings", || {
             run(cargo().args([
                 "clippy",
@@ -741,7 +911,15 @@ fn test(pytest_args: &[String]) -> Res {
                 "warnings",
             ]))
         })?;
-        st.run("build and package the FMUs", fmus)?;
+        st.run("wait for .venv", || b.join())?;
+        st.run("build and package the FMUs", || {
+            package_fmus(&chosen_platforms(None, true)?)
+        })?;
+        st.run(
+            "build the heli2dof_native extension (maturin)",
+            ensure_native_extension,
+        )?;
+        drop(lock);
         st.run("build the native runner", build_native_runner)?;
         st.run("Rust tests (cargo test --workspace)", || {
             let (status, text) = run_tee(cargo().args(["test", "--workspace", "--quiet"]))?;
@@ -788,6 +966,10 @@ fn test(pytest_args: &[String]) -> Res {
         })?;
         Ok(())
     })();
+    // After a failure the set-up's apt or pip must not outlive this command.
+    if let Some(b) = bg.as_mut() {
+        let _ = b.join();
+    }
     let failed_stages = usize::from(r.is_err());
     // The failure's detail first, so that the summary is the last line.
     if let Err(Failure::Msg(e)) = &r {
