@@ -279,9 +279,19 @@ fn run_tee(cmd: &mut Command) -> Res<(std::process::ExitStatus, String)> {
         .stdout(Stdio::piped())
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", shown(cmd)))?;
+    let what = cmd
+        .get_args()
+        .map(|a| a.to_string_lossy())
+        .find(|a| a == "pytest" || a == "test")
+        .map_or_else(
+            || cmd.get_program().to_string_lossy().into_owned(),
+            |a| a.into_owned(),
+        );
     let t0 = Instant::now();
     let last = AtomicU64::new(0);
     let done = AtomicBool::new(false);
+    // Whether the last byte echoed ended a line: the heartbeat then needs no line break first.
+    let at_line_start = AtomicBool::new(true);
     let mut bytes = Vec::new();
     let read = std::thread::scope(|s| {
         s.spawn(|| {
@@ -291,7 +301,15 @@ fn run_tee(cmd: &mut Command) -> Res<(std::process::ExitStatus, String)> {
                 let now = t0.elapsed().as_secs();
                 let said = last.load(Ordering::Relaxed).max(quiet_since);
                 if now >= said + 60 {
-                    eprintln!("\nxtask: still running after {}", clock(now as f64));
+                    let nl = if at_line_start.swap(true, Ordering::Relaxed) {
+                        ""
+                    } else {
+                        "\n"
+                    };
+                    eprintln!(
+                        "{nl}xtask: {what} still running after {}",
+                        clock(now as f64)
+                    );
                     quiet_since = now;
                 }
             }
@@ -317,13 +335,16 @@ fn run_tee(cmd: &mut Command) -> Res<(std::process::ExitStatus, String)> {
                     let text: Vec<u8> = line.drain(..=end).collect();
                     if !is_noise(&String::from_utf8_lossy(&text)) {
                         let _ = err.write_all(&text);
+                        at_line_start.store(true, Ordering::Relaxed);
                     }
                 }
                 if line
                     .iter()
                     .all(|&b| b == b'.' || b == b's' || b == b'F' || b == b'E')
+                    && !line.is_empty()
                 {
                     let _ = err.write_all(&line);
+                    at_line_start.store(false, Ordering::Relaxed);
                     line.clear();
                 }
                 let _ = err.flush();
@@ -888,7 +909,7 @@ impl Counts {
 fn test(pytest_args: &[String]) -> Res {
     let mut st = Stages::new();
     let mut counts = Counts::default();
-    let total_stages = 11;
+    let total_stages = 12;
     let mut bg: Option<Background> = None;
     let r = (|| -> Res {
         let lock = build_lock("set-up")?;
@@ -1366,5 +1387,27 @@ fn main() -> ExitCode {
             eprintln!("xtask: error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_tee_returns_the_whole_output_and_the_exit_status() -> Result<(), String> {
+        // Dots without a line end (pytest's progress), a noise line, a last line without a line end.
+        let mut c = Command::new("sh");
+        c.args([
+            "-c",
+            "printf '..'; sleep 0.3; printf '.. [ 50%%]\\nrunning 0 tests\\nlast'; exit 3",
+        ]);
+        let (st, text) = run_tee(&mut c).map_err(|e| match e {
+            Failure::Msg(m) => m,
+            Failure::Exit(c) => format!("exit {c}"),
+        })?;
+        assert_eq!(st.code(), Some(3));
+        assert_eq!(text, ".... [ 50%]\nrunning 0 tests\nlast");
+        Ok(())
     }
 }
