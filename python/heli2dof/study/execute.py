@@ -269,6 +269,11 @@ class Cluster:
     describe: str = ""
     workers: int = 0
 
+    @property
+    def address(self) -> str:
+        """The scheduler's address, for another process to use the same cluster."""
+        return str(self.client.scheduler.address)
+
     def close(self) -> None:
         self.client.close()
         if self.local is not None:

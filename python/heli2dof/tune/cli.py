@@ -232,12 +232,12 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         drew = False
         if chosen and spec.verify_scenarios and not args.no_verify:
             bounds, drew = _what_bounds(specs, rows_by, out, cluster, ship, t0)
-            cluster.close()
-            cluster = None
             from .verify import run_verification
 
+            # The verification's studies run on this cluster: each would otherwise start (and
+            # stop) a local cluster of its own.
             verify = run_verification(specs, list(chosen), out, args.fmu_dir, lambda text: stage(t0, text),
-                                      not args.no_progress)
+                                      not args.no_progress, cluster.address)
         write_report(specs, out, rows_by, refs, chosen, verify, info, bounds, drew)
     except KeyboardInterrupt:
         from .optimize import told_of

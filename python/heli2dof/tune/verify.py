@@ -117,9 +117,9 @@ def pass_share(out: Path) -> tuple[int, int]:
 
 
 def run_verification(specs: tuple[TuneSpec, ...], laws: list[str], out: Path, fmu_dir: Path,
-                     stage: Callable[[str], None], progress: bool) -> dict[str, Any]:
+                     stage: Callable[[str], None], progress: bool, scheduler: str | None = None) -> dict[str, Any]:
     """One scenario job for every law with a chosen design, then per law the figures, the rig
-    thresholds and the studies."""
+    thresholds and the studies (on the Dask cluster at `scheduler`, else each on its own)."""
     vdir = out / VERIFY
     # Derived from tuned.toml alone: a resumed or repeated tuning writes it again from scratch
     # (a study refuses an --out that holds one).
@@ -152,6 +152,8 @@ def run_verification(specs: tuple[TuneSpec, ...], laws: list[str], out: Path, fm
                 sout = vdir / f"study-{sp.stem}"
                 stage(f"verification: study {sp.stem}")
                 cmd = [py, "-m", "heli2dof.study", str(sp), "--out", str(sout), "--fmu-dir", str(fmu_dir)]
+                if scheduler:
+                    cmd += ["--scheduler", scheduler]
                 if not progress:
                     cmd.append("--no-progress")
                 _run(cmd, f"the verification study {sp.stem}")
