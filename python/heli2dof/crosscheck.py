@@ -134,13 +134,14 @@ class _Folder:
         return p
 
 
-def write(st: Staging, fmu_dir: Path) -> None:
+def write(st: Staging, fmu_dir: Path, keep: Path | None = None) -> None:
     """The sets for both FMUs and both platforms under `crosscheck/` of the staging folder.
 
     The set is a function of the FMUs alone, and recording it (wine's start included) takes
     seconds: it is recorded once per build of the FMUs into the hosts' work folder, under a name
-    made of what it depends on (`cache_key`), and copied into every job from there."""
-    work = hostmod.work_dir()
+    made of what it depends on (`cache_key`), and copied into every job from there (`keep`:
+    another folder to keep it in)."""
+    work = keep or hostmod.work_dir()
     kept = work / f"crosscheck-{cache_key(fmu_dir)}"
     if not kept.is_dir():
         work.mkdir(parents=True, exist_ok=True)

@@ -160,3 +160,35 @@ def test_cross_check_set_passes_fmpys_cross_check_simulation(results: Path, tmp_
 def test_cross_check_sets_replay_exactly_at_the_defaults(results: Path, fmu_dir: Path) -> None:
     for d in model_dirs(results):
         assert crosscheck.replay(fmu_dir / f"{d.name}.fmu", d) == 0.0
+
+
+def test_the_cross_check_set_is_recorded_once_per_build_of_the_fmus(results: Path, fmu_dir: Path, tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """The set depends on the two FMUs alone: the first job records it, the next ones copy it, to
+    the byte what a job records; other FMU bytes are another set."""
+    from heli2dof.output import Staging
+
+    recorded: list[Path] = []
+    record = crosscheck.record
+
+    def counted(st: object, d: Path) -> None:
+        recorded.append(d)
+        record(st, d)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(crosscheck, "record", counted)
+    keep = tmp_path / "keep"
+    for job in ("first", "second"):
+        with Staging(tmp_path / job) as st:
+            crosscheck.write(st, fmu_dir, keep)
+    assert recorded == [fmu_dir] and len(list(keep.glob("crosscheck-*"))) == 1
+
+    def files(root: Path) -> dict[Path, bytes]:
+        return {p.relative_to(root): p.read_bytes() for p in (root / "crosscheck").rglob("*") if p.is_file()}
+
+    first = files(tmp_path / "first")
+    assert len(first) == 20 and first == files(tmp_path / "second") == files(results)
+    other = tmp_path / "other"
+    other.mkdir()
+    for f in fmu_dir.glob("*.fmu"):
+        (other / f.name).write_bytes(f.read_bytes() + (b" " if f.stem == crosscheck.CONTROLLER_ID else b""))
+    assert crosscheck.cache_key(other) != crosscheck.cache_key(fmu_dir)
