@@ -6,7 +6,7 @@
 pub mod floor;
 pub mod fmu;
 pub mod scenario;
-pub mod spectrum;
+pub use heli_spectrum as spectrum;
 pub mod study;
 
 use fmu::Fmu;
