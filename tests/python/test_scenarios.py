@@ -286,3 +286,30 @@ def test_rig_preset_runs_bit_identically_through_fmi3(tmp_path: Path, fmu_dir: P
     assert "transposed" in variants and not variants & set(RIG)
     _, specs = prepare(parse_args(["--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "cs")]))
     assert set(RIG) <= {s.variant for s in specs}
+
+
+def test_figures_drawn_two_at_a_time_are_all_drawn_and_a_failed_one_fails_the_job(tmp_path: Path,
+                                                                                   capfd: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    from heli2dof.writer import draw_all
+
+    def ok(path: Path) -> None:
+        path.write_text(path.name)
+
+    def bad(path: Path) -> None:
+        raise ValueError("no data")
+
+    jobs = [(f"f{i}.png", tmp_path / f"f{i}.png", ok) for i in range(5)]
+    stages: list[str] = []
+    draw_all(jobs, stages.append)
+    assert sorted(p.read_text() for p in tmp_path.iterdir()) == [f"f{i}.png" for i in range(5)]
+    # This process draws the odd-numbered ones, a child the even ones (on a machine with two cores).
+    assert len(stages) == (3 if (os.cpu_count() or 1) > 1 and hasattr(os, "fork") else 5)
+    jobs[3] = ("f3.png", tmp_path / "f3.png", bad)
+    (tmp_path / "f3.png").unlink()
+    with pytest.raises((RuntimeError, ValueError)):
+        draw_all(jobs, stages.append)
+    assert not (tmp_path / "f3.png").exists()
+    if (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
+        assert "heli2dof: figure f3.png: ValueError: no data" in capfd.readouterr().err
