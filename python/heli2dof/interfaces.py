@@ -18,6 +18,7 @@ import numpy as np
 from .config import RunSpec
 from .cosim import RunResult, simulate
 from .memaster import Solver, simulate_me
+from .twoway import split_map
 
 SIGNALS = ("theta", "psi", "Vp", "Vy")
 FINE_STEP_FACTOR = 4
@@ -66,23 +67,22 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
     (SRASMC): FMI 2 ME, FMI 3 CS and FMI 3 ME. `done` holds the runs already made through
     `done_as` (interface, FMI version); those are reused, the others run here, the FMI 2.0
     co-simulations (the finer step, sigma = 0) through `cs2` (default: the fmpy master)."""
-    if cs2 is None:
-        cs2 = lambda s: simulate(s, fmu_dir)  # noqa: E731
-    rows: list[Difference] = []
-    curves: dict[str, Curves] = {}
-    for i, spec in enumerate(specs):
+    run_cs2: Callable[[RunSpec], RunResult] = cs2 if cs2 is not None else (lambda s: simulate(s, fmu_dir))
+
+    def scenario_rows(i: int) -> tuple[list[Difference], Curves]:
+        spec = specs[i]
         runs: dict[tuple[str, int], RunResult] = {done_as: done[spec.name]}
         for key in (("cs", 2), ("me", 2), ("cs", 3), ("me", 3)):
             if key not in runs:
                 stage(f"interface table {i + 1}/{len(specs)}: {spec.name} through FMI {key[1]} {key[0].upper()}")
                 runs[key] = (simulate_me(spec, fmu_dir, solver, fmi=key[1]) if key[0] == "me"
-                             else cs2(spec) if key == ("cs", 2) else simulate(spec, fmu_dir, fmi=key[1]))
+                             else run_cs2(spec) if key == ("cs", 2) else simulate(spec, fmu_dir, fmi=key[1]))
+        rows: list[Difference] = []
         cs = runs[("cs", 2)]
         me = runs[("me", 2)]
         d, at = max_differences(cs, me)
         stage(f"co-simulation at {spec.step / FINE_STEP_FACTOR:g} s for the comparison: {spec.name}")
-        ratio, fd, fine = _refinement(spec, cs2, me, d)
-        curves[spec.scenario] = Curves(cs, fine, me)
+        ratio, fd, fine = _refinement(spec, run_cs2, me, d)
         note = (f"the co-simulation holds the voltage over each {spec.step:g}-s step; at a {FINE_STEP_FACTOR}x "
                 f"finer step the pitch difference is {ratio:.2g}x smaller")
         if ratio > 0.75 * FINE_STEP_FACTOR:
@@ -91,8 +91,8 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
             stage(f"the same without the dead zone (sigma = 0): {spec.name}")
             off = replace(spec, controller={**spec.controller, "sigma": 0.0})
             me_off = simulate_me(off, fmu_dir, solver)
-            d_off, _ = max_differences(cs2(off), me_off)
-            ratio_off, _, _ = _refinement(off, cs2, me_off, d_off)
+            d_off, _ = max_differences(run_cs2(off), me_off)
+            ratio_off, _, _ = _refinement(off, run_cs2, me_off, d_off)
             note += (f", slower than first order; with the dead zone off (sigma = 0) it is {ratio_off:.2g}x, so the rest "
                      "comes from the co-simulation switching the dead zone once per step: where ||s|| stays near "
                      "sigma it chatters between adapting and not, and that converges slowly as the step shrinks")
@@ -111,7 +111,12 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
                                ("identical to FMI 2 ME (the same states and derivatives behind the other ABI), so "
                                 "the same reason as FMI 2 ME") if same_me else
                                f"differs from FMI 2 ME by {max_differences(me, me3)[0]['theta']:.2e} rad: a defect to report"))
-    return rows, curves
+        return rows, Curves(cs, fine, me)
+
+    # The scenarios' rows are independent: two at a time (`twoway`), in the order of `specs`.
+    done_rows = split_map(scenario_rows, range(len(specs)))
+    return ([r for rows, _ in done_rows for r in rows],
+            {spec.scenario: c for spec, (_, c) in zip(specs, done_rows)})
 
 
 def _refinement(spec: RunSpec, cs2: Callable[[RunSpec], RunResult], me: RunResult,

@@ -4,8 +4,6 @@ the SSP and the cross-check set."""
 from __future__ import annotations
 
 import json
-import os
-import sys
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
@@ -15,6 +13,7 @@ from . import crosscheck, figures, interfaces, report, rig, ssp
 from .cosim import AUXILIARY, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, SENSORS, CoSimulation, RunResult
 from .metrics import run_metrics, worst
 from .output import Staging, write_csv
+from .twoway import split_map
 
 
 def csv_columns(r: RunResult, sensed: bool = False) -> list[str]:
@@ -109,37 +108,16 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
 
 
 def draw_all(jobs: list[tuple[str, Path, Callable[[Path], None]]], stage: Callable[[str], None]) -> None:
-    """Draw every figure. They are independent, and each takes about half a second of one core
-    (a default job draws 54): where the system can fork and has a second core, a child process
-    draws every other one while this one draws the rest. The child inherits the drawing closures
-    and their runs, so nothing is pickled; what it draws is the same file it would draw here."""
+    """Draw every figure, two at a time (`twoway`): they are independent, and each takes about
+    half a second of one core (a default job draws 56)."""
     n = len(jobs)
-    pid = 0
-    if n > 1 and hasattr(os, "fork") and (os.cpu_count() or 1) > 1:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
-        if pid == 0:
-            code = 0
-            try:
-                for name, path, draw in jobs[1::2]:
-                    draw(path)
-            except BaseException as e:  # noqa: BLE001 - the child reports and exits, whatever it was
-                print(f"heli2dof: figure {name}: {type(e).__name__}: {e}", file=sys.stderr)
-                code = 1
-            finally:
-                os._exit(code)
-    try:
-        for i, (name, path, draw) in enumerate(jobs):
-            if pid and i % 2:
-                continue
-            stage(f"figure {i + 1}/{n}: {name}" + (" (the even ones beside it)" if pid and i == 0 else ""))
-            draw(path)
-    finally:
-        if pid:
-            _, status = os.waitpid(pid, 0)
-    if pid and os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError("the process drawing every other figure failed (its message is above)")
+
+    def draw(i: int) -> None:
+        name, path, fn = jobs[i]
+        stage(f"figure {i + 1}/{n}: {name}")
+        fn(path)
+
+    split_map(draw, range(n))
 
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], cosim: CoSimulation, csv_mode: str,

@@ -4,8 +4,10 @@ outputs, and failure behaviour."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -288,28 +290,40 @@ def test_rig_preset_runs_bit_identically_through_fmi3(tmp_path: Path, fmu_dir: P
     assert set(RIG) <= {s.variant for s in specs}
 
 
-def test_figures_drawn_two_at_a_time_are_all_drawn_and_a_failed_one_fails_the_job(tmp_path: Path,
-                                                                                   capfd: pytest.CaptureFixture[str]) -> None:
-    import os
-
+def test_work_split_with_a_forked_child_comes_back_in_order_and_its_failures_are_raised_here(tmp_path: Path) -> None:
+    from heli2dof.twoway import split_map
     from heli2dof.writer import draw_all
+
+    assert split_map(lambda x: (x, os.getpid()), []) == []
+    got = split_map(lambda x: (x * x, os.getpid()), list(range(7)))
+    assert [v for v, _ in got] == [x * x for x in range(7)]
+    two = (os.cpu_count() or 1) > 1 and hasattr(os, "fork")
+    # Where it can, one child takes the odd-indexed items; this process the others.
+    assert {pid for _, pid in got[0::2]} == {os.getpid()}
+    assert {pid for _, pid in got[1::2]} == ({got[1][1]} if two else {os.getpid()}) and (got[1][1] != os.getpid()) == two
+
+    def fails_at(bad: int, exc: BaseException) -> Callable[[int], int]:
+        def fn(x: int) -> int:
+            if x == bad:
+                raise exc
+            return x
+        return fn
+
+    with pytest.raises(ValueError, match="no data"):  # the child's own exception, raised here
+        split_map(fails_at(3, ValueError("no data")), list(range(5)))
+
+    class Unpicklable(Exception):
+        def __reduce__(self):  # type: ignore[no-untyped-def]
+            raise TypeError("not this one")
+
+    with pytest.raises(RuntimeError if two else Unpicklable, match="Unpicklable: lost"):
+        split_map(fails_at(1, Unpicklable("lost")), list(range(4)))
 
     def ok(path: Path) -> None:
         path.write_text(path.name)
 
-    def bad(path: Path) -> None:
-        raise ValueError("no data")
-
-    jobs = [(f"f{i}.png", tmp_path / f"f{i}.png", ok) for i in range(5)]
     stages: list[str] = []
-    draw_all(jobs, stages.append)
+    draw_all([(f"f{i}.png", tmp_path / f"f{i}.png", ok) for i in range(5)], stages.append)
     assert sorted(p.read_text() for p in tmp_path.iterdir()) == [f"f{i}.png" for i in range(5)]
-    # This process draws the odd-numbered ones, a child the even ones (on a machine with two cores).
-    assert len(stages) == (3 if (os.cpu_count() or 1) > 1 and hasattr(os, "fork") else 5)
-    jobs[3] = ("f3.png", tmp_path / "f3.png", bad)
-    (tmp_path / "f3.png").unlink()
-    with pytest.raises((RuntimeError, ValueError)):
-        draw_all(jobs, stages.append)
-    assert not (tmp_path / "f3.png").exists()
-    if (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
-        assert "heli2dof: figure f3.png: ValueError: no data" in capfd.readouterr().err
+    # The child says its own stages; this process's list holds its own.
+    assert stages == [f"figure {i}/5: f{i - 1}.png" for i in (range(1, 6, 2) if two else range(1, 6))]
