@@ -125,7 +125,11 @@ def threshold(sw: Sweep, base: RunSpec, sim: Callable[[RunSpec], RunResult], sta
 def thresholds(base: dict[str, RunSpec], sim: Callable[[RunSpec], RunResult], stage: Callable[[str], None]) -> list[Threshold]:
     """Every sweep for every law whose S1 run is in `base` (law -> the paper's S1 spec), each
     run through `sim` (a job's Co-Simulation runner)."""
-    return [threshold(sw, base[law], sim, stage) for sw in SWEEPS for law in LAWS if law in base]
+    from .twoway import split_map
+
+    # Each search is a chain of runs, independent of the others: two at a time.
+    pairs = [(sw, law) for sw in SWEEPS for law in LAWS if law in base]
+    return split_map(lambda p: threshold(p[0], base[p[1]], sim, stage), pairs)
 
 
 @dataclass
