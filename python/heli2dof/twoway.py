@@ -53,7 +53,4 @@ def split_map(fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
     ok, theirs = pickle.loads(data) if data else (False, RuntimeError("the child process died without an answer"))
     if not ok:
         raise theirs
-    out: list[R] = []
-    for i in range(len(items)):
-        out.append(mine[i // 2] if i % 2 == 0 else theirs[i // 2])
-    return out
+    return [(mine if i % 2 == 0 else theirs)[i // 2] for i in range(len(items))]
