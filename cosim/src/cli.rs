@@ -43,7 +43,7 @@ pub enum Cmd {
     Profile {
         #[arg(long, default_value_t = 100_000)]
         steps: usize,
-        /// Which part: loop (the closed loop), plant (SetReal + DoStep), controller (SetReal 4 + GetReal 2 + DoStep), floor (the closed loop over the heli crate, no FMI)
+        /// Which part: loop (the closed loop), plant (SetReal + DoStep), controller (SetReal 4 + GetReal 2 + DoStep), floor (the closed loop over the heli crate, no FMI), study (one study run of S1, its metrics folded as it goes)
         #[arg(long, default_value = "loop")]
         only: String,
     },

@@ -86,6 +86,22 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let samples = floor::simulate(&spec)?;
             println!("final state {:?}", samples.last().map(|s| s.state.x));
         }
+        Cmd::Profile { steps, only } if only == "study" => {
+            // One study run (the metrics folded as it goes, no recording) of the same S1 with
+            // SRASMC, `steps` communication points: what `heli2dof_native` runs per sample.
+            let mut spec = scenario::runs(
+                &text,
+                Some(&["S1".to_owned()]),
+                Some(&["srasmc".to_owned()]),
+            )?
+            .into_iter()
+            .next()
+            .ok_or("no S1 scenario")?;
+            spec.stop_time = steps as f64 * 1e-3;
+            let pair = Pair::load(&cli.fmu_dir)?;
+            let o = heli_cosim::study::run(&pair, &spec, false);
+            println!("{} {:?}", o.status.label(), o.metrics.first());
+        }
         Cmd::Profile { steps, only } => {
             let pair = Pair::load(&cli.fmu_dir)?;
             let mut p = pair.plant.instantiate("profile")?;

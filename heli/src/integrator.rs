@@ -133,19 +133,27 @@ fn step_once(
     }
 }
 
-/// Number of equal substeps so that none exceeds `h_max` (at least one).
+/// Number of equal substeps so that none exceeds `h_max` by more than [`SUBSTEP_SLACK`]
+/// (relative), at least one.
 pub fn substeps(h: f64, h_max: f64) -> u64 {
     // The usual case, without the ceil (a library call on x86-64 without SSE4.1): it is 1.
-    if h > 0.0 && h <= h_max {
+    if h > 0.0 && h <= h_max * (1.0 + SUBSTEP_SLACK) {
         return 1;
     }
-    let n = (h / h_max * (1.0 - 1e-12)).ceil();
+    let n = (h / h_max * (1.0 - SUBSTEP_SLACK)).ceil();
     if n.is_finite() && n >= 1.0 {
         n as u64
     } else {
         1
     }
 }
+
+/// How much longer than `h_max` a substep may be. A host's step is the difference of two
+/// times, `t[k+1] - t[k]`, so it carries the rounding of `t`: at t = 10 s a 1 ms step is off by
+/// up to 2e-12 relative, at 1e5 s by 2e-8. A tighter slack (it was 1e-12) split every such
+/// step into two substeps, so the cost of a step, and its result in the last bits, depended on
+/// when it was taken (6 % of the steps of a 10 s run at 1 ms, 55 % between 10 s and 30 s).
+pub const SUBSTEP_SLACK: f64 = 1e-6;
 
 /// Advance `s` from `t` to `t + h` in equal substeps no longer than `h_max`.
 pub fn advance(
@@ -346,5 +354,18 @@ mod tests {
         assert_eq!(substeps(1e-3, 4e-4), 3);
         assert_eq!(substeps(0.3 * 3.0 / 0.9, 1.0), 1);
         assert_eq!(substeps(1.0, 0.0), 1);
+        assert_eq!(substeps(2e-3 * (1.0 + 1e-9), 1e-3), 2);
+        assert_eq!(substeps(1e-3 * (1.0 + 1e-5), 1e-3), 2);
+    }
+
+    #[test]
+    fn a_step_off_only_by_the_rounding_of_time_is_one_substep() {
+        // The steps a host takes on a grid k * h, over a day of simulated time.
+        let h = 1e-3;
+        for k in (0..86_400_000u64).step_by(7919) {
+            let (a, b) = (k as f64 * h, (k + 1) as f64 * h);
+            assert_eq!(substeps(b - a, h), 1, "step at t = {a}: {}", b - a);
+            assert_eq!(substeps(b - a, h / 4.0), 4, "step at t = {a}: {}", b - a);
+        }
     }
 }
