@@ -1,7 +1,7 @@
 //! The command line of `heli-cosim`, kept apart (clap only) so that `cargo xtask cosim` can check
 //! arguments and print help without building the runner or the FMUs.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -43,9 +43,9 @@ pub enum Cmd {
     Profile {
         #[arg(long, default_value_t = 100_000)]
         steps: usize,
-        /// Which part: loop (the closed loop), plant (SetReal + DoStep), controller (SetReal 4 + GetReal 2 + DoStep), floor (the closed loop over the heli crate, no FMI), study (one study run of S1, its metrics folded as it goes)
-        #[arg(long, default_value = "loop")]
-        only: String,
+        /// Which part to run
+        #[arg(long, value_enum, default_value_t = Workload::Loop)]
+        only: Workload,
     },
     /// Plant accuracy per cost: max state error of a 10-s open-loop run with recorded inputs
     Accuracy {
@@ -58,11 +58,14 @@ pub enum Cmd {
 pub fn one_line(err: &clap::Error) -> String {
     let text = err.render().to_string();
     let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
-    let first = lines.next().unwrap_or("error: bad arguments").to_owned();
-    match lines.find(|l| l.starts_with("tip:")) {
-        Some(tip) => format!("{first} ({tip})"),
-        None => first,
+    let mut line = lines.next().unwrap_or("error: bad arguments").to_owned();
+    // What is allowed, where clap knows it, then its suggestion.
+    for l in lines {
+        if l.starts_with("[possible values:") || l.starts_with("tip:") {
+            line = format!("{line} {l}");
+        }
     }
+    line
 }
 
 /// Parse the arguments; help and version print and exit 0, a bad argument prints one line and
@@ -83,4 +86,19 @@ where
             std::process::exit(2)
         }
     }
+}
+
+/// What `heli-cosim profile` runs, `steps` communication points of S1 with SRASMC.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Workload {
+    /// The closed loop through both FMUs: the 6 coupling calls
+    Loop,
+    /// The plant alone: SetReal 2 + DoStep
+    Plant,
+    /// The controller alone: SetReal 4 + GetReal 2 + DoStep
+    Controller,
+    /// The closed loop over the heli crate, no FMI
+    Floor,
+    /// One study run through both FMUs, its metrics folded as it goes (what heli2dof_native runs per sample)
+    Study,
 }

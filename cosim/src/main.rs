@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 mod cli;
-use cli::{Cli, Cmd};
+use cli::{Cli, Cmd, Workload};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -71,7 +71,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
             println!("floor_suite_ms {:.3}", median(direct));
         }
         Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
-        Cmd::Profile { steps, only } if only == "floor" => {
+        Cmd::Profile { steps, only } if only == Workload::Floor => {
             // The same closed loop over the heli crate, no FMI: S1 with SRASMC at the FMUs'
             // defaults (what the FMU loop below runs), `steps` communication points.
             let mut spec = scenario::runs(
@@ -86,7 +86,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let samples = floor::simulate(&spec)?;
             println!("final state {:?}", samples.last().map(|s| s.state.x));
         }
-        Cmd::Profile { steps, only } if only == "study" => {
+        Cmd::Profile { steps, only } if only == Workload::Study => {
             // One study run (the metrics folded as it goes, no recording) of the same S1 with
             // SRASMC, `steps` communication points: what `heli2dof_native` runs per sample.
             let mut spec = scenario::runs(
@@ -119,12 +119,12 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let (mut y, mut u) = ([0.0; 4], [0.0; 2]);
             for k in 0..steps {
                 let t = k as f64 * 1e-3;
-                if only == "plant" {
+                if only == Workload::Plant {
                     p.set_real(&u_vr, &[0.2992, 3.087])?;
                     p.do_step(t, 1e-3)?;
                     continue;
                 }
-                if only == "controller" {
+                if only == Workload::Controller {
                     c.set_real(&m_vr, &[0.3, 0.5, 0.0, 0.0])?;
                     c.get_real(&o_vr, &mut u)?;
                     c.do_step(t, 1e-3)?;

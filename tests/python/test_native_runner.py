@@ -76,3 +76,39 @@ def test_a_failing_native_run_is_an_fmu_error_naming_the_run(fmu_dir: Path) -> N
     bad = replace(spec, variant="diverging", plant={**spec.plant, "Jp": -1.0})
     with pytest.raises(FmuError, match="S1_diverging_srasmc .native runner.*Jp"):
         CoSimulation.for_job(fmu_dir, 2).run(bad)
+
+
+def profile(fmu_dir: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    exe = ROOT / "target" / "release" / "heli-cosim"
+    return subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/scenarios.toml"),
+                           "profile", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_the_profiled_loop_and_floor_are_the_same_closed_loop(fmu_dir: Path) -> None:
+    """`cargo xtask bench` divides the instructions of one by the other: they must run the same
+    S1 SRASMC loop, or the ratio compares different work."""
+    loop = profile(fmu_dir, "--only", "loop", "--steps", "3000")
+    floor = profile(fmu_dir, "--only", "floor", "--steps", "3000")
+    assert loop.returncode == 0 and floor.returncode == 0, loop.stderr + floor.stderr
+    y = [float(v) for v in loop.stdout.split("[", 1)[1].split("]")[0].split(",")]
+    x = [float(v) for v in floor.stdout.split("[[", 1)[1].split("]")[0].split(",")]
+    assert abs(y[0] - 0.3) < 1e-6 and abs(y[1] - 0.5) < 1e-6
+    assert np.allclose(y[:2], x, rtol=0, atol=1e-12)
+
+
+def test_the_profiled_study_run_folds_the_metrics(fmu_dir: Path) -> None:
+    r = profile(fmu_dir, "--only", "study", "--steps", "3000")
+    assert r.returncode == 0, r.stderr
+    status, metric = r.stdout.split(" ", 1)
+    assert status == "ok"
+    value = float(metric.strip().removeprefix("Some(").removesuffix(")"))
+    assert 0.0 < value < 0.1
+
+
+def test_a_bad_profile_workload_is_one_line_naming_what_is_allowed(fmu_dir: Path) -> None:
+    r = profile(fmu_dir, "--only", "zzz")
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "'zzz'" in lines[0] and "--only" in lines[0]
+    assert "loop, plant, controller, floor, study" in lines[0]

@@ -1120,7 +1120,7 @@ fn bench_output(cmd: &mut Command) -> Res<String> {
 /// Instructions per closed-loop communication step (callgrind: repeatable on a noisy machine),
 /// through both FMUs and over the `heli` crate without FMI, from two run lengths each so that
 /// start-up cancels out.
-fn instructions_per_step() -> Res<Option<(f64, f64)>> {
+fn instructions_per_step() -> Res<Option<Instructions>> {
     if Command::new("valgrind").arg("--version").output().is_err() {
         return Ok(None);
     }
@@ -1149,7 +1149,20 @@ fn instructions_per_step() -> Res<Option<(f64, f64)>> {
     };
     let per =
         |only: &str| -> Res<f64> { Ok((count(only, 30_000)? - count(only, 10_000)?) / 20_000.0) };
-    Ok(Some((per("loop")?, per("floor")?)))
+    Ok(Some(Instructions {
+        coupling: per("loop")?,
+        study: per("study")?,
+        floor: per("floor")?,
+    }))
+}
+
+/// Instructions per communication point of S1 with SRASMC, each the difference of two run
+/// lengths: the 6 coupling calls, a study run (the coupling, the guards and the folded
+/// metrics, what `heli2dof_native` runs per sample) and the no-FMI floor.
+struct Instructions {
+    coupling: f64,
+    study: f64,
+    floor: f64,
 }
 
 /// `heli-cosim`, built together with the Python extension's crate: alone, cargo would resolve
@@ -1246,10 +1259,10 @@ fn bench(reps: u32) -> Res {
         fmpy / nat,
         100.0 * (1.0 - nat / fmpy)
     ));
-    if let Some((i, f)) = instr {
+    if let Some(n) = &instr {
         md.push_str(&format!(
-            "\nInstructions per closed-loop step (callgrind): {i:.0} through both FMUs (the 6 coupling calls, native host), {f:.0} over the heli crate without FMI: {:.2}x\n",
-            i / f
+            "\nInstructions per closed-loop step (callgrind, S1 SRASMC): {:.0} through both FMUs (the 6 coupling calls, native host), {:.0} per point of a study run (the 7 calls, the guards, the folded metrics), {:.0} over the heli crate without FMI: {:.2}x and {:.2}x the floor\n",
+            n.coupling, n.study, n.floor, n.coupling / n.floor, n.study / n.floor
         ));
     }
     md.push_str("\n## Criterion (cargo bench -p heli-cosim)\n\n| benchmark | time [low median high] |\n|---|---|\n");
