@@ -71,7 +71,10 @@ fn real_main(cli: Cli) -> Result<(), String> {
             println!("floor_suite_ms {:.3}", median(direct));
         }
         Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
-        Cmd::Profile { steps, only } if only == Workload::Floor => {
+        Cmd::Profile {
+            steps,
+            only: Workload::Floor,
+        } => {
             // The same closed loop over the heli crate, no FMI: S1 with SRASMC at the FMUs'
             // defaults (what the FMU loop below runs), `steps` communication points.
             let mut spec = scenario::runs(
@@ -86,7 +89,10 @@ fn real_main(cli: Cli) -> Result<(), String> {
             let samples = floor::simulate(&spec)?;
             println!("final state {:?}", samples.last().map(|s| s.state.x));
         }
-        Cmd::Profile { steps, only } if only == Workload::Study => {
+        Cmd::Profile {
+            steps,
+            only: Workload::Study,
+        } => {
             // One study run (the metrics folded as it goes, no recording) of the same S1 with
             // SRASMC, `steps` communication points: what `heli2dof_native` runs per sample.
             let mut spec = scenario::runs(
