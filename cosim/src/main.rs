@@ -77,15 +77,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
         } => {
             // The same closed loop over the heli crate, no FMI: S1 with SRASMC at the FMUs'
             // defaults (what the FMU loop below runs), `steps` communication points.
-            let mut spec = scenario::runs(
-                &text,
-                Some(&["S1".to_owned()]),
-                Some(&["srasmc".to_owned()]),
-            )?
-            .into_iter()
-            .next()
-            .ok_or("no S1 scenario")?;
-            spec.stop_time = steps as f64 * 1e-3;
+            let spec = profiled_s1(&text, steps)?;
             let samples = floor::simulate(&spec)?;
             println!("final state {:?}", samples.last().map(|s| s.state.x));
         }
@@ -95,15 +87,7 @@ fn real_main(cli: Cli) -> Result<(), String> {
         } => {
             // One study run (the metrics folded as it goes, no recording) of the same S1 with
             // SRASMC, `steps` communication points: what `heli2dof_native` runs per sample.
-            let mut spec = scenario::runs(
-                &text,
-                Some(&["S1".to_owned()]),
-                Some(&["srasmc".to_owned()]),
-            )?
-            .into_iter()
-            .next()
-            .ok_or("no S1 scenario")?;
-            spec.stop_time = steps as f64 * 1e-3;
+            let spec = profiled_s1(&text, steps)?;
             let pair = Pair::load(&cli.fmu_dir)?;
             let o = heli_cosim::study::run(&pair, &spec, false);
             println!("{} {:?}", o.status.label(), o.metrics.first());
@@ -147,6 +131,16 @@ fn real_main(cli: Cli) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// The run `heli-cosim profile` measures: S1 with SRASMC, `steps` communication points of 1 ms.
+fn profiled_s1(text: &str, steps: usize) -> Result<scenario::RunSpec, String> {
+    let mut spec = scenario::runs(text, Some(&["S1".to_owned()]), Some(&["srasmc".to_owned()]))?
+        .into_iter()
+        .next()
+        .ok_or("no S1 scenario")?;
+    spec.stop_time = steps as f64 * 1e-3;
+    Ok(spec)
 }
 
 /// Replays the voltages of the S4 SRASMC run into the plant FMU alone, for every integrator
