@@ -1,7 +1,8 @@
 //! `heli-cosim`: the fmpy master of `python/heli2dof/cosim.py`, call for call, in Rust through
-//! the `fmi` crate. Same scenario file, same call order, same CSV columns, so its results can
+//! the FMUs' C ABI (`fmu`). Same scenario file, same call order, same CSV columns, so its results can
 //! be compared bit for bit with the Python master's, and its speed shows the FMUs' own cost.
-#![forbid(unsafe_code)]
+// Only `fmu`, the FMI host, calls into C (and says so at its top).
+#![deny(unsafe_code)]
 
 pub mod floor;
 pub mod fmu;
