@@ -124,6 +124,7 @@ impl Channel {
         }
     }
 
+    #[inline(always)]
     fn push(&mut self, k: usize, after: bool, x: f64, xd: f64, target: f64, u: f64) {
         let e = x - xd;
         if after {

@@ -1239,7 +1239,7 @@ fn bench(reps: u32) -> Res {
     for (name, ms) in [
         ("fmpy master (Python), records 33 signals per point", fmpy),
         (
-            "native runner (Rust, fmi crate), the same calls and records",
+            "native runner (Rust, its own FMI 2.0 host), the same calls and records",
             nat,
         ),
         ("native runner, the 6 coupling calls only", coupling),
