@@ -216,6 +216,7 @@
     <!-- 106 --><ScalarVariable name="xi_psi" valueReference="105" causality="local" variability="continuous" initial="calculated" description="Augmented error: the auxiliary state xi, yaw"><Real declaredType="SlidingVariable"/></ScalarVariable>
     <!-- 107 --><ScalarVariable name="der_xi_theta" valueReference="106" causality="local" variability="continuous" initial="calculated" description="Rate of xi_theta: -K_theta xi_theta + (g_hat (u - u_raw))_1"><Real unit="rad/s2" derivative="105"/></ScalarVariable>
     <!-- 108 --><ScalarVariable name="der_xi_psi" valueReference="107" causality="local" variability="continuous" initial="calculated" description="Rate of xi_psi: -K_psi xi_psi + (g_hat (u - u_raw))_2"><Real unit="rad/s2" derivative="106"/></ScalarVariable>
+    <!-- 109 --><ScalarVariable name="saturated_steps" valueReference="108" causality="local" variability="discrete" initial="calculated" description="Co-Simulation: the number of steps taken (fmi2DoStep, fmi3DoStep) from a point at which saturated was true, so that a host can have the time at the limits without reading saturated at every point; 0 after initialization, and 0 in Model Exchange"><Integer/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>

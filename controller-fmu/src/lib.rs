@@ -448,6 +448,7 @@ impl FmuModel for Controller {
         write_estimates(v, &est);
         write_xi(v, &Vec2::zeros());
         v.set_i(vr::REFUSED_UPDATES, 0);
+        v.set_i(vr::SATURATED_STEPS, 0);
         log.event(format!(
             "initialized: law {:?}, g_law {:?}, freeze_when_saturated {}, augmented_error {}, sigma {} (paper's lower bound {:.4}), {}",
             cfg.law,
@@ -852,6 +853,12 @@ impl FmuModel for Controller {
         let applied = outcome == Adaptation::Applied;
         v.set_b(vr::ADAPTING, applied);
         v.set_i(vr::REFUSED_UPDATES, self.refused);
+        // The flag as a host reads it at this point: `calculate` has run for the current inputs.
+        v.set_i(
+            vr::SATURATED_STEPS,
+            v.i(vr::SATURATED_STEPS)
+                .saturating_add(i32::from(v.b(vr::SATURATED))),
+        );
         if applied {
             // Only an applied update changes the estimates (most steps sit in the dead zone).
             write_estimates(v, &self.est);

@@ -207,6 +207,9 @@ fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
     let c_in = pair.controller.vrs(&MEASURED)?;
     let c_out = pair.controller.vrs(&["Vp", "Vy", "theta_d", "psi_d"])?;
     let sat_vr = pair.controller.vrs(&["saturated"])?;
+    // The steps taken from a saturated point, counted by the controller: the flag itself is
+    // read once, at the last point, instead of at every point.
+    let sat_steps_vr = pair.controller.vrs(&["saturated_steps"])?;
     let ref_vr =
         pair.controller
             .vrs(&["ref_start", "ref_duration", "theta_target", "psi_target"])?;
@@ -227,11 +230,9 @@ fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
 
     let mut y = [0.0; 8];
     let mut out = [0.0; 4];
-    let mut sat = [0i32; 1];
     // The RMS above 10 Hz costs about 15 % of a run (its transforms): only on request.
     let keep = if hf { t.len() } else { 0 };
     let mut ch = [Channel::new(hf, keep), Channel::new(hf, keep)];
-    let mut saturated = 0usize;
     let mut status = Status::Ok;
     for (k, &tk) in t.iter().enumerate() {
         plant.time = tk;
@@ -250,8 +251,6 @@ fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
         ctrl.set_real(&c_in, y.get(4..).unwrap_or_default())?;
         ctrl.get_real(&c_out, &mut out)?;
         plant.set_real(&u_vr, out.get(..2).unwrap_or_default())?;
-        ctrl.get_boolean(&sat_vr, &mut sat)?;
-        saturated += usize::from(sat[0] != 0);
         let after = tk >= after_t;
         ch[0].push(k, after, theta, out[2], reference.target[0], out[0]);
         ch[1].push(k, after, psi, out[3], reference.target[1], out[1]);
@@ -265,6 +264,10 @@ fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
     let mut m = [f64::NAN; METRICS.len()];
     let bounded = status == Status::Ok;
     if bounded {
+        let (mut steps, mut last) = ([0i32; 1], [0i32; 1]);
+        ctrl.get_integer(&sat_steps_vr, &mut steps)?;
+        ctrl.get_boolean(&sat_vr, &mut last)?;
+        let saturated = i64::from(steps[0]) + i64::from(last[0] != 0);
         let [a, b] = &ch;
         let ea = a.errors(reference.target[0], reference.settles(0), &t, reference.t0);
         let eb = b.errors(reference.target[1], reference.settles(1), &t, reference.t0);

@@ -209,3 +209,46 @@ def test_update_through_a_singular_g_hat_is_refused(controller_fmu: Path) -> Non
         det = np.linalg.det(np.array(c.get_real(g_vr)).reshape(2, 2, order="F"))
         assert det * det0 > 0 and abs(det) >= 1e-3 * abs(det0)
         assert sum("refused" in line for line in c.log) == 1
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_saturated_steps_counts_the_steps_taken_from_a_saturated_point(fmu_dir: Path, fmi: int) -> None:
+    """`saturated_steps` is what a host gets by reading `saturated` at every point it steps from
+    (the study engine reads it once per run instead): equal at every point, kept in an FMU state,
+    and 0 again after a reset."""
+    from heli2dof.fmu import open_instance
+
+    with open_instance(fmu_dir, "Heli2DofPlant", "p", fmi) as p, open_instance(fmu_dir, "Heli2DofController", "c", fmi) as c:
+        for s, params in ((p, {}), (c, {"reference": "step"})):
+            s.instantiate()
+            s.setup(0.0, 10.0)
+            s.enter_init()
+            s.set(params)
+            s.exit_init()
+        y_vr, c_vr, u_vr, p_vr = p.vrs(MEAS), c.vrs(MEAS), c.vrs(["Vp", "Vy"]), p.vrs(["Vp", "Vy"])
+        sat_vr, n_vr = c.vrs(["saturated"]), c.vrs(["saturated_steps"])
+        flags: list[bool] = []
+        for k in range(3000):
+            c.set_real(c_vr, p.get_real(y_vr))
+            p.set_real(p_vr, c.get_real(u_vr))
+            flags.append(bool(c.get_boolean(sat_vr)[0]))
+            assert c.get_integer(n_vr)[0] == sum(flags[:-1]), k
+            c.do_step(k * H, H)
+            p.do_step(k * H, H)
+        n = c.get_integer(n_vr)[0]
+        assert n == sum(flags) and 0 < n < len(flags), (n, len(flags))
+        if fmi == 2:
+            state = c.raw.getFMUstate()
+            for k in range(3000, 3100):
+                c.set_real(c_vr, [0.5, 0.5, 0.0, 0.0])
+                c.get_real(u_vr)
+                c.do_step(k * H, H)
+            assert c.get_integer(n_vr)[0] > n
+            c.raw.setFMUstate(state)
+            c.raw.freeFMUstate(state)
+            assert c.get_integer(n_vr)[0] == n
+            c.raw.reset()
+            c.setup(0.0, 10.0)
+            c.enter_init()
+            c.exit_init()
+            assert c.get_integer(n_vr)[0] == 0
