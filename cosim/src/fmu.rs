@@ -58,6 +58,11 @@ fn take_log() -> String {
         .unwrap_or_default()
 }
 
+/// `fmi2Get{Real,Integer,Boolean}` and their setters: component, references, count, values.
+type Getter<T> = unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *mut T) -> c::fmi2Status;
+type Setter<T> =
+    unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *const T) -> c::fmi2Status;
+
 /// The FMI 2.0 functions the runner calls, as the standard's C signatures.
 #[derive(Clone, Copy)]
 struct Api {
@@ -81,17 +86,12 @@ struct Api {
     ) -> c::fmi2Status,
     enter_initialization_mode: unsafe extern "C" fn(c::fmi2Component) -> c::fmi2Status,
     exit_initialization_mode: unsafe extern "C" fn(c::fmi2Component) -> c::fmi2Status,
-    get_real: unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *mut f64) -> c::fmi2Status,
-    set_real:
-        unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *const f64) -> c::fmi2Status,
-    get_integer:
-        unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *mut i32) -> c::fmi2Status,
-    set_integer:
-        unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *const i32) -> c::fmi2Status,
-    get_boolean:
-        unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *mut i32) -> c::fmi2Status,
-    set_boolean:
-        unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *const i32) -> c::fmi2Status,
+    get_real: Getter<f64>,
+    set_real: Setter<f64>,
+    get_integer: Getter<i32>,
+    set_integer: Setter<i32>,
+    get_boolean: Getter<i32>,
+    set_boolean: Setter<i32>,
     do_step: unsafe extern "C" fn(c::fmi2Component, f64, f64, c::fmi2Boolean) -> c::fmi2Status,
 }
 
