@@ -450,9 +450,17 @@ impl<M: FmuModel> Instance<M> {
         // As in `set_reals`: no call in the loop; a reference that is not a Real, or a lazy one
         // not computed yet, sends the call to the path that computes or refuses it.
         let ready = self.ready_real();
+        // The table and the values cut once to the same length: a reference within the one is
+        // then within the other, and the compiler checks it once per value, not twice.
+        let n = M::VARIABLES.len();
+        let (vars, real) = match (M::VARIABLES.get(..n), self.core.values.real.get(..n)) {
+            (Some(vars), Some(real)) => (vars, real),
+            _ => return self.get_real_checked(vrs, out),
+        };
         for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-            match M::VARIABLES.get(*vr as usize) {
-                Some(v) if v.fast & ready != 0 => *o = self.core.values.r(*vr),
+            let i = *vr as usize;
+            match (vars.get(i), real.get(i)) {
+                (Some(v), Some(x)) if v.fast & ready != 0 => *o = *x,
                 _ => return self.get_real_checked(vrs, out),
             }
         }
@@ -907,17 +915,28 @@ impl<M: FmuModel> Instance<M> {
             // The independent variable goes the general way (a constant test where, as usual,
             // its reference lies outside the table).
             let time_in_table = (M::TIME_VR3 as usize) < M::VARIABLES.len();
+            // As in `get_real`: the table and the values cut once to the same length.
+            let n = M::VARIABLES.len();
             let mut scalars = true;
-            for (vr, o) in vrs.iter().zip(out.iter_mut()) {
-                match M::VARIABLES.get(*vr as usize) {
-                    Some(v) if v.fast & need == need && !(time_in_table && *vr == M::TIME_VR3) => {
-                        *o = self.core.values.r(*vr);
-                    }
-                    _ => {
-                        scalars = false;
-                        break;
+            if let (Some(vars), Some(real)) =
+                (M::VARIABLES.get(..n), self.core.values.real.get(..n))
+            {
+                for (vr, o) in vrs.iter().zip(out.iter_mut()) {
+                    let i = *vr as usize;
+                    match (vars.get(i), real.get(i)) {
+                        (Some(v), Some(x))
+                            if v.fast & need == need && !(time_in_table && *vr == M::TIME_VR3) =>
+                        {
+                            *o = *x;
+                        }
+                        _ => {
+                            scalars = false;
+                            break;
+                        }
                     }
                 }
+            } else {
+                scalars = false;
             }
             if scalars {
                 return Ok(());
