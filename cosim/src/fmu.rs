@@ -277,6 +277,9 @@ impl Fmu {
 /// A running instance. Every failing call becomes an error naming the FMU, the call and the time.
 pub struct Slave<'a> {
     pub fmu: &'a Fmu,
+    /// A copy of `fmu.api`: in the coupling loop each call then loads its function pointer from
+    /// the instance the loop already holds, not through a second pointer that the compiler must
+    /// reload after every call into the FMU.
     api: Api,
     component: c::fmi2Component,
     name: String,
