@@ -1,54 +1,92 @@
-//! One packaged FMU, addressed by variable name: unpacked by the `fmi` crate, called through
-//! function pointers resolved once per FMU.
+//! One packaged FMU, addressed by variable name: its binary unpacked alone and loaded once,
+//! called through function pointers resolved once per FMU.
 //!
-//! The `fmi` crate resolves every symbol again for each instance and wraps each call (a length
-//! assertion, a symbol behind a `Result`, a status conversion); in a coupling loop of seven
-//! calls per point that was about 190 instructions, a sixth of what the FMUs' own layer costs.
-//! Here a call is the function pointer and one comparison of the status.
+//! A general importer (the `fmi` crate, which the runner used before) unpacks the whole archive
+//! into a temporary folder that lives as long as the import, resolves every symbol again for
+//! each instance and wraps each call (a length assertion, a symbol behind a `Result`, a status
+//! conversion). Here a call is the function pointer and one comparison of the status, and only
+//! the binary (and any resources) is unpacked, into a folder that is gone as soon as the binary is
+//! loaded: a process that is killed (a Dask worker at a cluster's close, Ctrl-C twice) leaves
+//! nothing in the temporary directory.
 #![allow(unsafe_code)]
 
-use fmi::fmi2::import::Fmi2Import;
-use fmi::traits::FmiImport;
 use fmi_md::{Kind, ModelDescription};
-use fmi_sys::fmi2 as c;
 use std::collections::BTreeMap;
-use std::ffi::CString;
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use toml::Value;
+
+/// FMI 2.0's C types (fmi2TypesPlatform.h, fmi2FunctionTypes.h), as far as the runner uses them.
+mod c {
+    use std::ffi::{c_char, c_int, c_void};
+
+    pub type Component = *mut c_void;
+    pub type Status = c_int;
+    pub type Boolean = c_int;
+    pub const WARNING: Status = 1;
+    pub const DISCARD: Status = 2;
+    pub const ERROR: Status = 3;
+    pub const FATAL: Status = 4;
+    pub const PENDING: Status = 5;
+    pub const CO_SIMULATION: c_int = 1;
+
+    pub type Logger =
+        unsafe extern "C" fn(*mut c_void, *const c_char, Status, *const c_char, *const c_char, ...);
+
+    /// `fmi2CallbackFunctions`.
+    #[repr(C)]
+    pub struct CallbackFunctions {
+        pub logger: Logger,
+        pub allocate_memory: unsafe extern "C" fn(usize, usize) -> *mut c_void,
+        pub free_memory: unsafe extern "C" fn(*mut c_void),
+        pub step_finished: Option<unsafe extern "C" fn(*mut c_void, Status)>,
+        pub component_environment: *mut c_void,
+    }
+
+    /// What `heli_cosim_logger` (csrc/logger.c) finds behind `componentEnvironment`.
+    #[repr(C)]
+    pub struct LogSink {
+        pub sink: unsafe extern "C" fn(Status, *const c_char, *const c_char),
+    }
+
+    unsafe extern "C" {
+        /// csrc/logger.c: formats the FMU's message and calls the `LogSink` it is given.
+        pub fn heli_cosim_logger(
+            env: *mut c_void,
+            instance: *const c_char,
+            status: Status,
+            category: *const c_char,
+            message: *const c_char,
+            ...
+        );
+    }
+}
 
 thread_local! {
     /// The last warning or error an FMU logged on this thread, for the message of a failed call.
     static LAST_LOG: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
 }
 
-/// `fmi-sys`'s C logger (the FMU's variadic callback) hands its messages to the `log` facade; this keeps the last warning
-/// or error so that a failed call can say what the FMU said about it.
-struct KeepLast;
-
-impl log::Log for KeepLast {
-    fn enabled(&self, m: &log::Metadata<'_>) -> bool {
-        m.level() <= log::Level::Warn
+/// Where the C logger delivers a formatted message. Keeps the last warning, discard, error or
+/// fatal message (an FMU logs on the thread that called it), so that a failed call can say what
+/// the FMU said about it; plain information is dropped. Never unwinds into the FMU.
+unsafe extern "C" fn keep_last(status: c::Status, _category: *const c_char, text: *const c_char) {
+    if !(c::WARNING..=c::FATAL).contains(&status) || text.is_null() {
+        return;
     }
-
-    fn log(&self, r: &log::Record<'_>) {
-        if self.enabled(r.metadata()) {
-            let text = format!("{}", r.args());
-            LAST_LOG.with(|l| *l.borrow_mut() = Some(text));
+    // SAFETY: the C logger passes a NUL-terminated string that lives for this call.
+    let text = unsafe { CStr::from_ptr(text) }
+        .to_string_lossy()
+        .into_owned();
+    let _ = LAST_LOG.try_with(|l| {
+        if let Ok(mut l) = l.try_borrow_mut() {
+            *l = Some(text);
         }
-    }
-
-    fn flush(&self) {}
+    });
 }
 
-static KEEP_LAST: KeepLast = KeepLast;
-
-/// Keep FMU log messages for error messages (once per process; a no-op if another logger is set).
-pub fn keep_fmu_log() {
-    if log::set_logger(&KEEP_LAST).is_ok() {
-        log::set_max_level(log::LevelFilter::Warn);
-    }
-}
+static LOG_SINK: c::LogSink = c::LogSink { sink: keep_last };
 
 /// The FMU's last logged warning or error since the previous call, if any.
 fn take_log() -> String {
@@ -59,40 +97,33 @@ fn take_log() -> String {
 }
 
 /// `fmi2Get{Real,Integer,Boolean}` and their setters: component, references, count, values.
-type Getter<T> = unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *mut T) -> c::fmi2Status;
-type Setter<T> =
-    unsafe extern "C" fn(c::fmi2Component, *const u32, usize, *const T) -> c::fmi2Status;
+type Getter<T> = unsafe extern "C" fn(c::Component, *const u32, usize, *mut T) -> c::Status;
+type Setter<T> = unsafe extern "C" fn(c::Component, *const u32, usize, *const T) -> c::Status;
 
 /// The FMI 2.0 functions the runner calls, as the standard's C signatures.
 #[derive(Clone, Copy)]
 struct Api {
     instantiate: unsafe extern "C" fn(
-        c::fmi2String,
-        c::fmi2Type,
-        c::fmi2String,
-        c::fmi2String,
-        *const c::fmi2CallbackFunctions,
-        c::fmi2Boolean,
-        c::fmi2Boolean,
-    ) -> c::fmi2Component,
-    free_instance: unsafe extern "C" fn(c::fmi2Component),
-    setup_experiment: unsafe extern "C" fn(
-        c::fmi2Component,
-        c::fmi2Boolean,
-        c::fmi2Real,
-        c::fmi2Real,
-        c::fmi2Boolean,
-        c::fmi2Real,
-    ) -> c::fmi2Status,
-    enter_initialization_mode: unsafe extern "C" fn(c::fmi2Component) -> c::fmi2Status,
-    exit_initialization_mode: unsafe extern "C" fn(c::fmi2Component) -> c::fmi2Status,
+        *const c_char,
+        c_int,
+        *const c_char,
+        *const c_char,
+        *const c::CallbackFunctions,
+        c::Boolean,
+        c::Boolean,
+    ) -> c::Component,
+    free_instance: unsafe extern "C" fn(c::Component),
+    setup_experiment:
+        unsafe extern "C" fn(c::Component, c::Boolean, f64, f64, c::Boolean, f64) -> c::Status,
+    enter_initialization_mode: unsafe extern "C" fn(c::Component) -> c::Status,
+    exit_initialization_mode: unsafe extern "C" fn(c::Component) -> c::Status,
     get_real: Getter<f64>,
     set_real: Setter<f64>,
     get_integer: Getter<i32>,
     set_integer: Setter<i32>,
     get_boolean: Getter<i32>,
     set_boolean: Setter<i32>,
-    do_step: unsafe extern "C" fn(c::fmi2Component, f64, f64, c::fmi2Boolean) -> c::fmi2Status,
+    do_step: unsafe extern "C" fn(c::Component, f64, f64, c::Boolean) -> c::Status,
 }
 
 /// A symbol of `lib` as a plain function pointer of type `F`.
@@ -130,7 +161,7 @@ impl Api {
     }
 }
 
-/// An imported FMU: extracted once, its binary loaded once, instantiated per run.
+/// An imported FMU: its binary loaded once, instantiated per run.
 pub struct Fmu {
     pub path: PathBuf,
     pub id: String,
@@ -140,80 +171,179 @@ pub struct Fmu {
     resources: CString,
     /// Handed to every instance, which may keep the pointer for its whole life (FMI 2.0,
     /// section 2.1.5): boxed so that it never moves.
-    callbacks: Box<c::fmi2CallbackFunctions>,
-    // Declared after `api`, whose pointers it keeps valid, and before `_import`, whose
-    // temporary folder holds the binary.
+    callbacks: Box<c::CallbackFunctions>,
+    // Declared after `api`, whose pointers it keeps valid, and before `_unpacked`: a loaded
+    // Windows DLL cannot be deleted.
     _lib: libloading::Library,
-    _import: Fmi2Import,
+    /// The unpacked binary and resources, when they must outlive the load (see `unpack`).
+    _unpacked: Option<tempfile::TempDir>,
 }
 
-// SAFETY: the callbacks are plain function pointers and a null environment, the library handle
-// and the function pointers may be used from any thread, and an FMI 2.0 binary may have
+// SAFETY: the callbacks are plain function pointers and a pointer to a static sink, the library
+// handle and the function pointers may be used from any thread, and an FMI 2.0 binary may have
 // instances on several threads at once (each instance on one thread at a time, which `Slave`'s
 // `&mut self` calls ensure).
 unsafe impl Send for Fmu {}
 // SAFETY: as for `Send`; `Fmu`'s own methods only read.
 unsafe impl Sync for Fmu {}
 
-fn read_description(path: &Path) -> Result<ModelDescription, String> {
-    let f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut z = zip::ZipArchive::new(f).map_err(|e| format!("{}: {e}", path.display()))?;
+/// FMI 2.0's folder of binaries for the platform this runner was built for.
+fn platform_folder() -> Result<&'static str, String> {
+    use std::env::consts::{ARCH, OS};
+    match (OS, ARCH) {
+        ("linux", "x86_64") => Ok("linux64"),
+        ("linux", "x86") => Ok("linux32"),
+        ("windows", "x86_64") => Ok("win64"),
+        ("windows", "x86") => Ok("win32"),
+        ("macos", "x86_64") => Ok("darwin64"),
+        (os, arch) => Err(format!(
+            "FMI 2.0 defines no binaries folder for {os} on {arch}"
+        )),
+    }
+}
+
+/// A `file:` URI of an absolute path (RFC 8089), for `fmuResourceLocation`: every byte but the
+/// unreserved ones and `/` percent-encoded.
+fn file_uri(path: &Path) -> String {
+    let s = path.to_string_lossy().replace('\\', "/");
+    let mut out = String::from(if s.starts_with('/') {
+        "file://"
+    } else {
+        "file:///"
+    });
+    for b in s.bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~/:".contains(&b) {
+            out.push(char::from(b));
+        } else {
+            out.push_str(&format!("%{b:02X}"));
+        }
+    }
+    out
+}
+
+/// What `load` takes from an archive: the model description, and the binary (and the
+/// resources, if any) unpacked into a new temporary folder.
+struct Unpacked {
+    md: ModelDescription,
+    dir: tempfile::TempDir,
+    binary: PathBuf,
+    has_resources: bool,
+}
+
+fn unpack(path: &Path, root: &Path) -> Result<Unpacked, String> {
+    let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let f = std::fs::File::open(path).map_err(|e| at(&e))?;
+    let mut z = zip::ZipArchive::new(f).map_err(|e| at(&e))?;
     let mut xml = String::new();
     z.by_name("modelDescription.xml")
-        .map_err(|e| format!("{}: {e}", path.display()))?
+        .map_err(|e| at(&format!("modelDescription.xml: {e}")))?
         .read_to_string(&mut xml)
-        .map_err(|e| e.to_string())?;
-    fmi_md::parse_rendered(&xml)
+        .map_err(|e| at(&e))?;
+    let md = fmi_md::parse_rendered(&xml).map_err(|e| at(&e))?;
+    let binary = format!(
+        "binaries/{}/{}{}",
+        platform_folder().map_err(|e| at(&e))?,
+        md.model_identifier,
+        std::env::consts::DLL_SUFFIX
+    );
+    let dir = tempfile::Builder::new()
+        .prefix("heli2dof-fmu-")
+        .tempdir_in(root)
+        .map_err(|e| at(&format!("a temporary folder in {}: {e}", root.display())))?;
+    let mut has_resources = false;
+    let mut found = false;
+    for i in 0..z.len() {
+        let mut entry = z.by_index(i).map_err(|e| at(&e))?;
+        let name = entry.name().to_owned();
+        let wanted = name == binary || (name.starts_with("resources/") && !entry.is_dir());
+        if !wanted {
+            continue;
+        }
+        // An entry whose name climbs out of the folder (`..`, an absolute path) is refused.
+        let rel = entry
+            .enclosed_name()
+            .ok_or_else(|| at(&format!("{name}: not a path inside the archive")))?;
+        let out = dir.path().join(rel);
+        if let Some(parent) = out.parent() {
+            std::fs::create_dir_all(parent)
+                .map_err(|e| at(&format!("{}: {e}", parent.display())))?;
+        }
+        let mut file =
+            std::fs::File::create(&out).map_err(|e| at(&format!("{}: {e}", out.display())))?;
+        std::io::copy(&mut entry, &mut file).map_err(|e| at(&format!("{name}: {e}")))?;
+        found |= name == binary;
+        has_resources |= name != binary;
+    }
+    if !found {
+        return Err(at(&format!("the archive has no {binary}")));
+    }
+    Ok(Unpacked {
+        md,
+        binary: dir.path().join(&binary),
+        dir,
+        has_resources,
+    })
 }
 
 /// FMI 2.0's `allocateMemory` (which the standard requires to be given, even to an FMU that
 /// allocates nothing through it).
-unsafe extern "C" fn allocate(n: usize, size: usize) -> *mut std::ffi::c_void {
+unsafe extern "C" fn allocate(n: usize, size: usize) -> *mut c_void {
     // SAFETY: calloc accepts any counts and returns null when it cannot allocate.
     unsafe { libc::calloc(n, size) }
 }
 
-unsafe extern "C" fn free(p: *mut std::ffi::c_void) {
+unsafe extern "C" fn free(p: *mut c_void) {
     // SAFETY: `p` came from `allocate` (or is null), as the standard requires of the FMU.
     unsafe { libc::free(p) }
 }
 
 impl Fmu {
+    /// Load the FMU at `path`, unpacking its binary into the system's temporary directory.
     pub fn load(path: &Path) -> Result<Self, String> {
-        keep_fmu_log();
+        Self::load_unpacking_in(path, &std::env::temp_dir())
+    }
+
+    /// Load the FMU at `path`, unpacking its binary into a new folder in `root`.
+    pub fn load_unpacking_in(path: &Path, root: &Path) -> Result<Self, String> {
         let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-        let md = read_description(path)?;
-        let import: Fmi2Import = fmi::import::from_path(path).map_err(|e| at(&e))?;
-        let binary = import.archive_path().join(
-            import
-                .shared_lib_path(&md.model_identifier)
-                .map_err(|e| at(&e))?,
-        );
+        let u = unpack(path, root)?;
         // SAFETY: loading an FMU's binary runs its initializers; an FMU is code the user chose
         // to run, as in every FMI host.
-        let lib = unsafe { libloading::Library::new(&binary) }
-            .map_err(|e| at(&format!("{}: {e}", binary.display())))?;
+        let lib = unsafe { libloading::Library::new(&u.binary) }
+            .map_err(|e| at(&format!("{}: {e}", u.binary.display())))?;
         let api = Api::resolve(&lib).map_err(|e| at(&e))?;
-        let guid = CString::new(md.guid.as_bytes()).map_err(|e| at(&e))?;
+        let guid = CString::new(u.md.guid.as_bytes()).map_err(|e| at(&e))?;
         let resources =
-            CString::new(import.canonical_resource_path_string()).map_err(|e| at(&e))?;
-        let callbacks = Box::new(c::fmi2CallbackFunctions {
-            logger: Some(c::logger::callback_logger_handler),
-            allocateMemory: Some(allocate),
-            freeMemory: Some(free),
-            stepFinished: None,
-            componentEnvironment: std::ptr::null_mut(),
+            CString::new(file_uri(&u.dir.path().join("resources"))).map_err(|e| at(&e))?;
+        // A loaded binary stays mapped after its file is gone (not so on Windows): without
+        // resources to read, nothing needs the folder any more, and a process that dies without
+        // unwinding then leaves nothing behind.
+        let keep = u.has_resources || cfg!(windows);
+        let unpacked = if keep {
+            Some(u.dir)
+        } else {
+            u.dir
+                .close()
+                .map_err(|e| at(&format!("removing the unpacked binary: {e}")))?;
+            None
+        };
+        let callbacks = Box::new(c::CallbackFunctions {
+            logger: c::heli_cosim_logger,
+            allocate_memory: allocate,
+            free_memory: free,
+            step_finished: None,
+            component_environment: std::ptr::from_ref(&LOG_SINK).cast_mut().cast(),
         });
         Ok(Self {
             path: path.to_owned(),
-            id: md.model_identifier.clone(),
-            md,
+            id: u.md.model_identifier.clone(),
+            md: u.md,
             api,
             guid,
             resources,
             callbacks,
             _lib: lib,
-            _import: import,
+            _unpacked: unpacked,
         })
     }
 
@@ -249,7 +379,7 @@ impl Fmu {
         let component = unsafe {
             (self.api.instantiate)(
                 c_name.as_ptr(),
-                c::fmi2Type_fmi2CoSimulation,
+                c::CO_SIMULATION,
                 self.guid.as_ptr(),
                 self.resources.as_ptr(),
                 &*self.callbacks,
@@ -281,7 +411,7 @@ pub struct Slave<'a> {
     /// the instance the loop already holds, not through a second pointer that the compiler must
     /// reload after every call into the FMU.
     api: Api,
-    component: c::fmi2Component,
+    component: c::Component,
     name: String,
     pub time: f64,
 }
@@ -294,12 +424,12 @@ impl Drop for Slave<'_> {
 }
 
 /// A status's name, for messages.
-fn status_name(s: c::fmi2Status) -> String {
+fn status_name(s: c::Status) -> String {
     match s {
-        c::fmi2Status_fmi2Discard => "fmi2Discard".into(),
-        c::fmi2Status_fmi2Error => "fmi2Error".into(),
-        c::fmi2Status_fmi2Fatal => "fmi2Fatal".into(),
-        c::fmi2Status_fmi2Pending => "fmi2Pending".into(),
+        c::DISCARD => "fmi2Discard".into(),
+        c::ERROR => "fmi2Error".into(),
+        c::FATAL => "fmi2Fatal".into(),
+        c::PENDING => "fmi2Pending".into(),
         other => format!("status {other}"),
     }
 }
@@ -307,7 +437,7 @@ fn status_name(s: c::fmi2Status) -> String {
 /// A failed call's message, out of line: the coupling loop's calls then carry no formatting.
 #[cold]
 #[inline(never)]
-fn failed(slave: &Slave<'_>, call: &str, status: c::fmi2Status) -> String {
+fn failed(slave: &Slave<'_>, call: &str, status: c::Status) -> String {
     format!(
         "{} ({}): {call} failed at t = {}: {}{}",
         slave.fmu.id,
@@ -331,7 +461,7 @@ fn lengths(slave: &Slave<'_>, call: &str, n: usize, m: usize) -> String {
 macro_rules! check {
     ($self:ident, $call:literal, $status:expr) => {{
         let status = $status;
-        if status <= c::fmi2Status_fmi2Warning {
+        if status <= c::WARNING {
             Ok(())
         } else {
             Err(failed($self, $call, status))

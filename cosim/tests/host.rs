@@ -119,3 +119,156 @@ fn a_thousand_instances_come_and_go_through_one_load() {
         assert!(x[0].is_finite());
     }
 }
+
+/// The names in `dir`, sorted.
+fn names(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// A copy of the packaged plant FMU in `dir`, with `extra` entries (name, text) added.
+fn plant_with(dir: &std::path::Path, extra: &[(&str, &str)]) -> PathBuf {
+    use std::io::Write;
+    let src = std::fs::File::open(fmu_dir().join("Heli2DofPlant.fmu")).unwrap();
+    let mut src = zip::ZipArchive::new(src).unwrap();
+    let out = dir.join("Heli2DofPlant.fmu");
+    let mut w = zip::ZipWriter::new(std::fs::File::create(&out).unwrap());
+    for i in 0..src.len() {
+        w.raw_copy_file(src.by_index(i).unwrap()).unwrap();
+    }
+    for (name, text) in extra {
+        w.start_file(*name, zip::write::SimpleFileOptions::default())
+            .unwrap();
+        w.write_all(text.as_bytes()).unwrap();
+    }
+    w.finish().unwrap();
+    out
+}
+
+#[test]
+fn a_loaded_fmu_without_resources_leaves_nothing_in_the_temporary_folder() {
+    let root = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load_unpacking_in(&fmu_dir().join("Heli2DofPlant.fmu"), root.path()).unwrap();
+    // Loaded and usable, and its unpacked binary already gone.
+    assert!(names(root.path()).is_empty(), "{:?}", names(root.path()));
+    let mut p = fmu.instantiate("p").unwrap();
+    p.setup(1.0).unwrap();
+    p.enter_init().unwrap();
+    p.exit_init().unwrap();
+    p.do_step(0.0, 1e-3).unwrap();
+}
+
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+#[test]
+fn an_fmu_with_resources_keeps_them_unpacked_while_it_is_loaded_and_no_longer() {
+    let src = tempfile::tempdir().unwrap();
+    let path = plant_with(src.path(), &[("resources/table.txt", "1 2 3\n")]);
+    let root = tempfile::tempdir().unwrap();
+    let fmu = Fmu::load_unpacking_in(&path, root.path()).unwrap();
+    let dirs = names(root.path());
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    let unpacked = root.path().join(&dirs[0]);
+    assert_eq!(
+        std::fs::read_to_string(unpacked.join("resources/table.txt")).unwrap(),
+        "1 2 3\n"
+    );
+    // Only the binary for this platform and the resources: not the other platforms' binaries.
+    assert_eq!(names(&unpacked.join("binaries")), ["linux64"]);
+    drop(fmu);
+    assert!(names(root.path()).is_empty(), "{:?}", names(root.path()));
+}
+
+#[test]
+fn an_archive_entry_that_climbs_out_of_the_folder_is_refused_and_nothing_is_left() {
+    let src = tempfile::tempdir().unwrap();
+    let path = plant_with(src.path(), &[("resources/../../escaped.txt", "x")]);
+    let root = tempfile::tempdir().unwrap();
+    let e = Fmu::load_unpacking_in(&path, root.path())
+        .err()
+        .expect("an escaping entry must be refused");
+    assert!(
+        e.contains("resources/../../escaped.txt: not a path inside the archive"),
+        "{e}"
+    );
+    assert!(names(root.path()).is_empty(), "{:?}", names(root.path()));
+    assert!(!src.path().join("escaped.txt").exists());
+}
+
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+#[test]
+fn an_archive_without_this_platforms_binary_is_refused_by_name() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::fs::File::open(fmu_dir().join("Heli2DofPlant.fmu")).unwrap();
+    let mut src = zip::ZipArchive::new(src).unwrap();
+    let path = dir.path().join("Heli2DofPlant.fmu");
+    let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+    let mut xml = String::new();
+    std::io::Read::read_to_string(&mut src.by_name("modelDescription.xml").unwrap(), &mut xml)
+        .unwrap();
+    w.start_file(
+        "modelDescription.xml",
+        zip::write::SimpleFileOptions::default(),
+    )
+    .unwrap();
+    w.write_all(xml.as_bytes()).unwrap();
+    w.finish().unwrap();
+    let root = tempfile::tempdir().unwrap();
+    let e = Fmu::load_unpacking_in(&path, root.path()).err().unwrap();
+    assert!(
+        e.ends_with("the archive has no binaries/linux64/Heli2DofPlant.so"),
+        "{e}"
+    );
+    assert!(names(root.path()).is_empty());
+}
+
+/// A process killed without unwinding (a Dask worker at a cluster's close, `kill -9`) while its
+/// FMUs are loaded leaves nothing in its temporary directory.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_runner_killed_while_its_fmus_are_loaded_leaves_nothing_behind() {
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_heli-cosim"))
+        .args(["--fmu-dir"])
+        .arg(fmu_dir())
+        .args(["profile", "--only", "loop", "--steps", "1000000000"])
+        // The scenario file's default path is the workspace root's.
+        .current_dir(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .env("TMPDIR", tmp.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let maps = format!("/proc/{}/maps", child.id());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let loaded = loop {
+        let m = std::fs::read_to_string(&maps).unwrap_or_default();
+        if m.contains("Heli2DofPlant.so") && m.contains("Heli2DofController.so") {
+            break m;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the runner did not load both FMUs in 30 s: {:?}, {m}",
+            child.try_wait()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let left = names(tmp.path());
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // Both binaries are mapped from files that no longer exist.
+    assert!(
+        loaded
+            .lines()
+            .filter(|l| l.contains("Heli2DofPlant.so"))
+            .all(|l| l.ends_with("(deleted)")),
+        "{loaded}"
+    );
+    assert!(left.is_empty(), "while running: {left:?}");
+    assert!(names(tmp.path()).is_empty(), "{:?}", names(tmp.path()));
+}

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
@@ -22,6 +22,8 @@ from fmpy.fmi2 import (
 )
 from fmpy import calloc, free  # type: ignore[attr-defined]
 from fmpy.logging import addLoggerProxy
+
+from .unpack import extract_for_loading, release_after_loading
 
 
 class FmuError(RuntimeError):
@@ -52,7 +54,7 @@ class Slave:
         self.model_identifier: str = part.modelIdentifier
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.time = 0.0
-        self._unzipped = extract(str(self.path))
+        self._unzipped = extract_for_loading(self.path, 2)
         cls = FMU2Model if self.model_exchange else FMU2Slave
         self._fmu = cls(
             guid=self.md.guid,
@@ -60,6 +62,7 @@ class Slave:
             modelIdentifier=self.model_identifier,
             instanceName=self.instance_name,
         )
+        release_after_loading(self._unzipped)
         # Keep the callback objects alive as long as the instance.
         # fmpy's native logger proxy (needed to expand the variadic message) forwards every
         # instance's messages to the Python logger registered last; the component environment

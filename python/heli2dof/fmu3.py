@@ -9,11 +9,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
 from .fmu import FmuError
+from .unpack import extract_for_loading, release_after_loading
 
 
 @dataclass(frozen=True)
@@ -54,10 +55,11 @@ class Slave3:
                     self._refs[name] = Ref(v.valueReference, i * cols + j, rows * cols, v.type)
                     self.variables[name] = v
         self.time = 0.0
-        self._unzipped = extract(str(self.path))
+        self._unzipped = extract_for_loading(self.path, 3)
         cls = FMU3Model if self.model_exchange else FMU3Slave
         self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzipped, modelIdentifier=self.model_identifier,
                         instanceName=self.instance_name)
+        release_after_loading(self._unzipped)
         log = self.log
 
         def on_log(env: Any, status: int, category: bytes, message: bytes) -> None:

@@ -1,4 +1,4 @@
-"""The native runner (`heli-cosim run`, Rust, fmi crate) and the fmpy master produce the same
+"""The native runner (`heli-cosim run`, Rust, its own FMI 2.0 host) and the fmpy master produce the same
 numbers, to the last bit, for every run of the paper's scenarios."""
 
 from __future__ import annotations
@@ -112,3 +112,4 @@ def test_a_bad_profile_workload_is_one_line_naming_what_is_allowed(fmu_dir: Path
     assert len(lines) == 1, r.stderr
     assert "'zzz'" in lines[0] and "--only" in lines[0]
     assert "loop, plant, controller, floor, study" in lines[0]
+

@@ -1,0 +1,34 @@
+"""An FMU unpacked for loading through fmpy: only what a host needs (the model description, this
+platform's binary folder, the resources), and gone as soon as the binary is loaded where the
+platform allows it, so that a process killed without unwinding (a Dask worker at a cluster's
+close, `kill -9`) leaves nothing in the temporary directory."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import fmpy
+
+
+def extract_for_loading(path: Path, fmi_version: int) -> Path:
+    """Unpack the FMU at `path` into a new temporary folder, without other platforms' binaries,
+    the documentation or the sources."""
+    here = f"binaries/{fmpy.platform_tuple if fmi_version == 3 else fmpy.platform}/"
+
+    def wanted(name: str) -> bool:
+        skipped = name.startswith(("binaries/", "documentation/", "sources/"))
+        return not skipped or name.startswith(here)
+
+    return Path(fmpy.extract(str(path), include=wanted))
+
+
+def release_after_loading(folder: Path) -> bool:
+    """Remove `folder` once its binary is loaded, if nothing needs it any more: on POSIX a loaded
+    library stays mapped after its file is gone (not so on Windows), and an FMU without resources
+    reads nothing else from it. Says whether the folder is gone."""
+    if os.name != "posix" or (folder / "resources").exists():
+        return False
+    shutil.rmtree(folder, ignore_errors=True)
+    return not folder.exists()
