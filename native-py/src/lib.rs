@@ -112,6 +112,7 @@ impl Engine {
     #[pyo3(signature = (runs, hf = false))]
     fn run_chunk(
         &self,
+        py: Python<'_>,
         runs: &Bound<'_, PyAny>,
         hf: bool,
     ) -> PyResult<Vec<(String, String, Vec<f64>)>> {
@@ -119,25 +120,36 @@ impl Engine {
             .try_iter()?
             .map(|r| spec(&r?))
             .collect::<PyResult<_>>()?;
-        Ok(specs
-            .iter()
-            .map(|s| {
-                let o = study::run(&self.pair, s, hf);
-                (
-                    o.status.label().to_owned(),
-                    o.status.message().to_owned(),
-                    o.metrics.to_vec(),
-                )
-            })
-            .collect())
+        let pair = &self.pair;
+        // Without the GIL while the runs go: they touch no Python object, and a Dask worker's
+        // event loop (its heartbeats, the next task's arrival) or any other thread runs meanwhile.
+        Ok(py.detach(|| {
+            specs
+                .iter()
+                .map(|s| {
+                    let o = study::run(pair, s, hf);
+                    (
+                        o.status.label().to_owned(),
+                        o.status.message().to_owned(),
+                        o.metrics.to_vec(),
+                    )
+                })
+                .collect()
+        }))
     }
 
     /// One run (a dict as for `run_chunk`): `(columns, controller_params)`, the columns a dict
     /// of name -> list of floats in the fmpy master's order. A failed FMU call raises
     /// `RuntimeError` with the FMU's message.
-    fn simulate(&self, run: &Bound<'_, PyAny>) -> PyResult<(Signals, Vec<(String, f64)>)> {
+    fn simulate(
+        &self,
+        py: Python<'_>,
+        run: &Bound<'_, PyAny>,
+    ) -> PyResult<(Signals, Vec<(String, f64)>)> {
         let s = spec(run)?;
-        let r = heli_cosim::record(&self.pair, &s)
+        let pair = &self.pair;
+        let r = py
+            .detach(|| heli_cosim::record(pair, &s))
             .map_err(pyo3::exceptions::PyRuntimeError::new_err)?;
         let cols = r.columns.names.into_iter().zip(r.columns.data).collect();
         Ok((cols, r.controller_params))

@@ -113,3 +113,35 @@ def test_a_bad_profile_workload_is_one_line_naming_what_is_allowed(fmu_dir: Path
     assert "'zzz'" in lines[0] and "--only" in lines[0]
     assert "loop, plant, controller, floor, study" in lines[0]
 
+
+
+def test_the_native_engine_lets_other_threads_run_while_it_runs(fmu_dir: Path) -> None:
+    """A Dask worker's event loop (heartbeats, the next task) shares the process with the task's
+    thread: the engine releases the GIL while its runs go, so the other thread keeps running."""
+    import threading
+    import time
+
+    from heli2dof.study.engines import open_engine
+
+    eng = open_engine("native", fmu_dir)
+    run = {"law": "srasmc", "step": 1e-3, "stop_time": 10.0, "plant": {}, "plant_scale": {}, "controller": {}}
+    # (`simulate` computes without the GIL too, but its columns become Python lists with it.)
+    done = threading.Event()
+    spent: list[float] = []
+
+    def worker() -> None:
+        t0 = time.perf_counter()
+        eng.run_chunk([run] * 120)
+        spent.append(time.perf_counter() - t0)
+        done.set()
+
+    t = threading.Thread(target=worker)
+    last, gap = time.perf_counter(), 0.0
+    t.start()
+    while not done.is_set():
+        now = time.perf_counter()
+        gap, last = max(gap, now - last), now
+    t.join()
+    # Held, the GIL would stop this thread for the whole call (a gap as long as the call).
+    assert spent[0] > 0.2, f"the call took {spent[0]:.3f} s: too short to tell"
+    assert gap < spent[0] / 4, f"this thread stood still for {gap:.3f} s of the call's {spent[0]:.3f} s"
