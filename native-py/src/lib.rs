@@ -1,7 +1,7 @@
 //! `heli2dof_native`: the native study engine for Python. An `Engine` loads the two FMUs once;
 //! `run_chunk` runs a list of closed-loop runs through them (the runner's own FMI 2.0 host, no
-//! Python per step) and returns one row of metrics per run. A run that fails is a row with its
-//! status and message, never an exception that loses the chunk. `simulate` runs one closed loop and
+//! Python per step, and without the GIL) and returns one row of metrics per run. A run that
+//! fails is a row with its status and message, never an exception that loses the chunk. `simulate` runs one closed loop and
 //! returns every signal the fmpy master records (`cosim.simulate`), bit for bit the same.
 #![forbid(unsafe_code)]
 
