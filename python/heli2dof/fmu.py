@@ -23,7 +23,7 @@ from fmpy.fmi2 import (
 from fmpy import calloc, free  # type: ignore[attr-defined]
 from fmpy.logging import addLoggerProxy
 
-from .unpack import extract_for_loading, release_after_loading
+from .unpack import load_unpacked
 
 
 class FmuError(RuntimeError):
@@ -54,15 +54,13 @@ class Slave:
         self.model_identifier: str = part.modelIdentifier
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.time = 0.0
-        self._unzipped = extract_for_loading(self.path, 2)
         cls = FMU2Model if self.model_exchange else FMU2Slave
-        self._fmu = cls(
+        self._unzipped, self._fmu = load_unpacked(self.path, 2, lambda folder: cls(
             guid=self.md.guid,
-            unzipDirectory=self._unzipped,
+            unzipDirectory=str(folder),
             modelIdentifier=self.model_identifier,
             instanceName=self.instance_name,
-        )
-        release_after_loading(self._unzipped)
+        ))
         # Keep the callback objects alive as long as the instance.
         # fmpy's native logger proxy (needed to expand the variadic message) forwards every
         # instance's messages to the Python logger registered last; the component environment

@@ -14,7 +14,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
 from .fmu import FmuError
-from .unpack import extract_for_loading, release_after_loading
+from .unpack import load_unpacked
 
 
 @dataclass(frozen=True)
@@ -55,11 +55,10 @@ class Slave3:
                     self._refs[name] = Ref(v.valueReference, i * cols + j, rows * cols, v.type)
                     self.variables[name] = v
         self.time = 0.0
-        self._unzipped = extract_for_loading(self.path, 3)
         cls = FMU3Model if self.model_exchange else FMU3Slave
-        self._fmu = cls(guid=self.md.guid, unzipDirectory=self._unzipped, modelIdentifier=self.model_identifier,
-                        instanceName=self.instance_name)
-        release_after_loading(self._unzipped)
+        self._unzipped, self._fmu = load_unpacked(self.path, 3, lambda folder: cls(
+            guid=self.md.guid, unzipDirectory=str(folder), modelIdentifier=self.model_identifier,
+            instanceName=self.instance_name))
         log = self.log
 
         def on_log(env: Any, status: int, category: bytes, message: bytes) -> None:

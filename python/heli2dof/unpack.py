@@ -8,8 +8,11 @@ from __future__ import annotations
 import os
 import shutil
 from pathlib import Path
+from typing import Callable, TypeVar
 
 import fmpy
+
+T = TypeVar("T")
 
 
 def extract_for_loading(path: Path, fmi_version: int) -> Path:
@@ -32,3 +35,17 @@ def release_after_loading(folder: Path) -> bool:
         return False
     shutil.rmtree(folder, ignore_errors=True)
     return not folder.exists()
+
+
+def load_unpacked(path: Path, fmi_version: int, load: Callable[[Path], T]) -> tuple[Path, T]:
+    """Unpack the FMU at `path`, `load` it from the folder (fmpy's FMU class, which loads the
+    binary), and release the folder: (folder, what `load` returned). A load that fails removes
+    the folder before the error goes on."""
+    folder = extract_for_loading(path, fmi_version)
+    try:
+        loaded = load(folder)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    release_after_loading(folder)
+    return folder, loaded

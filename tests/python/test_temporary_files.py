@@ -73,3 +73,20 @@ def test_the_fmpy_host_unpacks_only_this_platforms_binary_and_keeps_resources_wh
     finally:
         s.close()
     assert not folder.exists()
+
+
+@pytest.mark.parametrize("cls", [Slave, Slave3])
+def test_an_fmu_that_fails_to_load_leaves_nothing_behind(fmu_dir: Path, tmp_path: Path, cls: type,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    import tempfile
+
+    src = fmu_dir / "Heli2DofPlant.fmu" if cls is Slave else fmu_dir / "fmi3" / "Heli2DofPlant.fmu"
+    broken = tmp_path / "Heli2DofPlant.fmu"
+    with zipfile.ZipFile(src) as a, zipfile.ZipFile(broken, "w") as b:
+        b.writestr("modelDescription.xml", a.read("modelDescription.xml"))   # no binaries
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    with pytest.raises(Exception, match="Cannot find shared library"):
+        cls(broken, "broken")
+    assert list(tmp.iterdir()) == []
