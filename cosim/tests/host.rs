@@ -130,15 +130,19 @@ fn names(dir: &std::path::Path) -> Vec<String> {
     v
 }
 
-/// A copy of the packaged plant FMU in `dir`, with `extra` entries (name, text) added.
-fn plant_with(dir: &std::path::Path, extra: &[(&str, &str)]) -> PathBuf {
+/// A copy of the packaged plant FMU in `dir`: its entries that `keep` accepts, and the `extra`
+/// entries (name, text).
+fn plant_with(dir: &std::path::Path, keep: fn(&str) -> bool, extra: &[(&str, &str)]) -> PathBuf {
     use std::io::Write;
     let src = std::fs::File::open(fmu_dir().join("Heli2DofPlant.fmu")).unwrap();
     let mut src = zip::ZipArchive::new(src).unwrap();
     let out = dir.join("Heli2DofPlant.fmu");
     let mut w = zip::ZipWriter::new(std::fs::File::create(&out).unwrap());
     for i in 0..src.len() {
-        w.raw_copy_file(src.by_index(i).unwrap()).unwrap();
+        let entry = src.by_index(i).unwrap();
+        if keep(entry.name()) {
+            w.raw_copy_file(entry).unwrap();
+        }
     }
     for (name, text) in extra {
         w.start_file(*name, zip::write::SimpleFileOptions::default())
@@ -166,7 +170,7 @@ fn a_loaded_fmu_without_resources_leaves_nothing_in_the_temporary_folder() {
 #[test]
 fn an_fmu_with_resources_keeps_them_unpacked_while_it_is_loaded_and_no_longer() {
     let src = tempfile::tempdir().unwrap();
-    let path = plant_with(src.path(), &[("resources/table.txt", "1 2 3\n")]);
+    let path = plant_with(src.path(), |_| true, &[("resources/table.txt", "1 2 3\n")]);
     let root = tempfile::tempdir().unwrap();
     let fmu = Fmu::load_unpacking_in(&path, root.path()).unwrap();
     let dirs = names(root.path());
@@ -185,7 +189,11 @@ fn an_fmu_with_resources_keeps_them_unpacked_while_it_is_loaded_and_no_longer() 
 #[test]
 fn an_archive_entry_that_climbs_out_of_the_folder_is_refused_and_nothing_is_left() {
     let src = tempfile::tempdir().unwrap();
-    let path = plant_with(src.path(), &[("resources/../../escaped.txt", "x")]);
+    let path = plant_with(
+        src.path(),
+        |_| true,
+        &[("resources/../../escaped.txt", "x")],
+    );
     let root = tempfile::tempdir().unwrap();
     let e = Fmu::load_unpacking_in(&path, root.path())
         .err()
@@ -201,22 +209,8 @@ fn an_archive_entry_that_climbs_out_of_the_folder_is_refused_and_nothing_is_left
 #[cfg(all(target_os = "linux", target_arch = "x86_64"))]
 #[test]
 fn an_archive_without_this_platforms_binary_is_refused_by_name() {
-    use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
-    let src = std::fs::File::open(fmu_dir().join("Heli2DofPlant.fmu")).unwrap();
-    let mut src = zip::ZipArchive::new(src).unwrap();
-    let path = dir.path().join("Heli2DofPlant.fmu");
-    let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
-    let mut xml = String::new();
-    std::io::Read::read_to_string(&mut src.by_name("modelDescription.xml").unwrap(), &mut xml)
-        .unwrap();
-    w.start_file(
-        "modelDescription.xml",
-        zip::write::SimpleFileOptions::default(),
-    )
-    .unwrap();
-    w.write_all(xml.as_bytes()).unwrap();
-    w.finish().unwrap();
+    let path = plant_with(dir.path(), |name| name == "modelDescription.xml", &[]);
     let root = tempfile::tempdir().unwrap();
     let e = Fmu::load_unpacking_in(&path, root.path()).err().unwrap();
     assert!(

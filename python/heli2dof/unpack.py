@@ -15,7 +15,7 @@ import fmpy
 T = TypeVar("T")
 
 
-def extract_for_loading(path: Path, fmi_version: int) -> Path:
+def _extract(path: Path, fmi_version: int) -> Path:
     """Unpack the FMU at `path` into a new temporary folder, without other platforms' binaries,
     the documentation or the sources."""
     here = f"binaries/{fmpy.platform_tuple if fmi_version == 3 else fmpy.platform}/"
@@ -27,25 +27,23 @@ def extract_for_loading(path: Path, fmi_version: int) -> Path:
     return Path(fmpy.extract(str(path), include=wanted))
 
 
-def release_after_loading(folder: Path) -> bool:
+def _release(folder: Path) -> None:
     """Remove `folder` once its binary is loaded, if nothing needs it any more: on POSIX a loaded
     library stays mapped after its file is gone (not so on Windows), and an FMU without resources
-    reads nothing else from it. Says whether the folder is gone."""
-    if os.name != "posix" or (folder / "resources").exists():
-        return False
-    shutil.rmtree(folder, ignore_errors=True)
-    return not folder.exists()
+    reads nothing else from it."""
+    if os.name == "posix" and not (folder / "resources").exists():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def load_unpacked(path: Path, fmi_version: int, load: Callable[[Path], T]) -> tuple[Path, T]:
     """Unpack the FMU at `path`, `load` it from the folder (fmpy's FMU class, which loads the
     binary), and release the folder: (folder, what `load` returned). A load that fails removes
     the folder before the error goes on."""
-    folder = extract_for_loading(path, fmi_version)
+    folder = _extract(path, fmi_version)
     try:
         loaded = load(folder)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
-    release_after_loading(folder)
+    _release(folder)
     return folder, loaded

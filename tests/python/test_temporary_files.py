@@ -18,6 +18,18 @@ from heli2dof.fmu import Slave
 from heli2dof.fmu3 import Slave3
 
 
+def copy_fmu(src: Path, dst: Path, keep: bool = True, extra: dict[str, str] | None = None) -> Path:
+    """A copy of the FMU `src` at `dst`: every entry (or, without `keep`, the model description
+    alone) and the `extra` entries."""
+    with zipfile.ZipFile(src) as a, zipfile.ZipFile(dst, "w") as b:
+        for item in a.infolist():
+            if keep or item.filename == "modelDescription.xml":
+                b.writestr(item, a.read(item))
+        for name, text in (extra or {}).items():
+            b.writestr(name, text)
+    return dst
+
+
 @pytest.mark.parametrize("engine", ["native", "fmpy"])
 def test_a_study_engine_killed_with_its_fmus_loaded_leaves_nothing_behind(
         fmu_dir: Path, tmp_path: Path, engine: str) -> None:
@@ -58,11 +70,7 @@ def test_the_fmpy_host_unpacks_only_this_platforms_binary_and_keeps_resources_wh
         plain.close()
     # With resources the folder stays for the instance's life, without the other platforms'
     # binaries, and goes at close.
-    with_res = tmp_path / "Heli2DofPlant.fmu"
-    with zipfile.ZipFile(src) as a, zipfile.ZipFile(with_res, "w") as b:
-        for item in a.infolist():
-            b.writestr(item, a.read(item))
-        b.writestr("resources/table.txt", "1 2 3\n")
+    with_res = copy_fmu(src, tmp_path / "Heli2DofPlant.fmu", extra={"resources/table.txt": "1 2 3\n"})
     s = cls(with_res, "resources")
     try:
         folder = Path(s._unzipped)
@@ -81,9 +89,7 @@ def test_an_fmu_that_fails_to_load_leaves_nothing_behind(fmu_dir: Path, tmp_path
     import tempfile
 
     src = fmu_dir / "Heli2DofPlant.fmu" if cls is Slave else fmu_dir / "fmi3" / "Heli2DofPlant.fmu"
-    broken = tmp_path / "Heli2DofPlant.fmu"
-    with zipfile.ZipFile(src) as a, zipfile.ZipFile(broken, "w") as b:
-        b.writestr("modelDescription.xml", a.read("modelDescription.xml"))   # no binaries
+    broken = copy_fmu(src, tmp_path / "Heli2DofPlant.fmu", keep=False)   # no binaries
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(tmp))
