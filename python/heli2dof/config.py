@@ -49,11 +49,14 @@ def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load(paths: list[Path]) -> dict[str, Any]:
+def load(paths: list[Path], what: str = "--scenario-file") -> dict[str, Any]:
+    """The scenario files layered in order; one that cannot be read or parsed is one UsageError
+    line naming it."""
+    from .validate import read_spec
+
     data: dict[str, Any] = {}
     for p in paths:
-        with open(p, "rb") as f:
-            data = deep_merge(data, tomllib.load(f))
+        data = deep_merge(data, read_spec(p, what))
     return data
 
 

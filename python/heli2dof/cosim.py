@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -62,8 +62,13 @@ def controller_params(ctrl: Any) -> dict[str, float]:
     return params
 
 
-def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
-    """The run through the FMUs' Co-Simulation interface of FMI `fmi` (2 or 3)."""
+# How often (in communication points) the master offers to say how far a run has come.
+TICK_EVERY = 4096
+
+
+def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2, tick: Callable[[int, int], None] | None = None) -> RunResult:
+    """The run through the FMUs' Co-Simulation interface of FMI `fmi` (2 or 3); `tick(k, n)` is
+    called every TICK_EVERY points, for a long run's own progress."""
     t = time_grid(0.0, spec.stop_time, spec.step)
     with open_instance(fmu_dir, PLANT_ID, "plant", fmi) as plant, open_instance(fmu_dir, CONTROLLER_ID, "controller", fmi) as ctrl:
         for s in (plant, ctrl):
@@ -101,6 +106,8 @@ def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2) -> RunResult:
             flags[k] = ctrl.get_boolean(flag_vr)
             refused[k] = ctrl.get_integer(refused_vr)[0]
             d_in[k] = plant.get_real(d_vr)
+            if tick is not None and k % TICK_EVERY == 0:
+                tick(k, n)
             if k + 1 < n:
                 h = float(t[k + 1] - t[k])
                 ctrl.do_step(float(t[k]), h)
@@ -153,6 +160,7 @@ class CoSimulation:
     fmu_dir: Path
     fmi: int = 2
     engine: Any = None
+    tick: Callable[[int, int], None] | None = None  # the fmpy master's progress within a run
 
     @classmethod
     def for_job(cls, fmu_dir: Path, fmi: int, native: bool = True) -> "CoSimulation":
@@ -166,7 +174,7 @@ class CoSimulation:
         return cls(fmu_dir, fmi, engine)
 
     def paper(self, spec: RunSpec) -> RunResult:
-        return simulate(spec, self.fmu_dir, self.fmi)
+        return simulate(spec, self.fmu_dir, self.fmi, self.tick)
 
     def run(self, spec: RunSpec) -> RunResult:
         return simulate_native(spec, self.engine) if self.engine is not None else self.paper(spec)

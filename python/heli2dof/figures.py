@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import matplotlib
 
@@ -60,12 +60,27 @@ def _save(fig: plt.Figure, bottom: Any, title: str, path: Path) -> None:
     write_png(fig, path)
 
 
-def _window(desired: np.ndarray, starts: list[float]) -> tuple[float, float]:
-    """The reference's range, from where the runs start, with a margin of the move either side."""
+def _window(desired: np.ndarray, starts: list[float], bounded: Sequence[np.ndarray] = ()) -> tuple[float, float]:
+    """The reference's range, from where the runs start, with a margin of the move either side,
+    widened to hold every bounded run whole: only a run that diverges may leave the axes (and is
+    marked where it does)."""
     finite = [x for x in starts if np.isfinite(x)]
     lo, hi = float(min(np.min(desired), *finite)), float(max(np.max(desired), *finite))
     span = max(hi - lo, 0.1)
-    return lo - MARGIN * span, hi + MARGIN * span
+    lo, hi = lo - MARGIN * span, hi + MARGIN * span
+    for x in bounded:
+        pad = 0.05 * (max(hi, float(np.max(x))) - min(lo, float(np.min(x))))
+        lo, hi = min(lo, float(np.min(x)) - pad), max(hi, float(np.max(x)) + pad)
+    return lo, hi
+
+
+def is_bounded(run: RunResult) -> bool:
+    """The metrics' rule: finite throughout and both angles within BOUND_ANGLE."""
+    from .metrics import BOUND_ANGLE
+
+    c = run.columns
+    x = np.r_[c["theta"], c["psi"]]
+    return bool(np.all(np.isfinite(x)) and np.max(np.abs(x)) < BOUND_ANGLE)
 
 
 def _mark_exit(a: plt.Axes, t: np.ndarray, x: np.ndarray, window: tuple[float, float], style: dict) -> str | None:
@@ -87,7 +102,8 @@ def _paper_layout(curves: list[tuple[RunResult, dict]], desired: RunResult, titl
     t = desired.columns["time"]
     for row, (x, u, xl, ul) in enumerate(ROWS):
         a, b = ax[row, 0], ax[row, 1]
-        window = _window(desired.columns[f"{x}_d"], [float(run.columns[x][0]) for run, _ in curves])
+        window = _window(desired.columns[f"{x}_d"], [float(run.columns[x][0]) for run, _ in curves],
+                         [run.columns[x] for run, _ in curves if is_bounded(run)])
         a.plot(t, desired.columns[f"{x}_d"], "k--", lw=1.2, label="Desired", zorder=1)
         for run, style in curves:
             note = _mark_exit(a, t, run.columns[x], window, style)

@@ -62,18 +62,19 @@ class Curves:
 
 def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], done_as: tuple[str, int],
             stage: Callable[[str], None], solver: Solver = Solver(),
-            cs2: Callable[[RunSpec], RunResult] | None = None) -> tuple[list[Difference], dict[str, Curves]]:
+            cs2: Callable[[RunSpec], RunResult] | None = None, fmi3: bool = True) -> tuple[list[Difference], dict[str, Curves]]:
     """Every interface against the FMI 2.0 co-simulation at the communication step, for `specs`
     (SRASMC): FMI 2 ME, FMI 3 CS and FMI 3 ME. `done` holds the runs already made through
     `done_as` (interface, FMI version); those are reused, the others run here, the FMI 2.0
-    co-simulations (the finer step, sigma = 0) through `cs2` (default: the fmpy master)."""
+    co-simulations (the finer step, sigma = 0) through `cs2` (default: the fmpy master). Without
+    `fmi3` (a folder of FMI 2.0 FMUs only) the FMI 3.0 rows are left out."""
     run_cs2: Callable[[RunSpec], RunResult] = cs2 if cs2 is not None else (lambda s: simulate(s, fmu_dir))
 
     def scenario_rows(i: int) -> tuple[list[Difference], Curves]:
         spec = specs[i]
         runs: dict[tuple[str, int], RunResult] = {done_as: done[spec.name]}
         for key in (("cs", 2), ("me", 2), ("cs", 3), ("me", 3)):
-            if key not in runs:
+            if key not in runs and (fmi3 or key[1] == 2):
                 stage(f"interface table {i + 1}/{len(specs)}: {spec.name} through FMI {key[1]} {key[0].upper()}")
                 runs[key] = (simulate_me(spec, fmu_dir, solver, fmi=key[1]) if key[0] == "me"
                              else run_cs2(spec) if key == ("cs", 2) else simulate(spec, fmu_dir, fmi=key[1]))
@@ -98,6 +99,8 @@ def compare(specs: list[RunSpec], fmu_dir: Path, done: dict[str, RunResult], don
                      "sigma it chatters between adapting and not, and that converges slowly as the step shrinks")
         stats = me.log[-1].removeprefix("[memaster] FMI 2, ")
         rows.append(Difference(spec.scenario, f"FMI 2 ME ({stats})", d, at, fd, note))
+        if not fmi3:
+            return rows, Curves(cs, fine, me)
         cs3 = runs[("cs", 3)]
         d3, at3 = max_differences(cs, cs3)
         same = _identical(cs, cs3)
@@ -127,8 +130,13 @@ def _refinement(spec: RunSpec, cs2: Callable[[RunSpec], RunResult], me: RunResul
     return (d["theta"] / fd["theta"] if fd["theta"] > 0 else float("inf")), fd, fine
 
 
-def table(rows: list[Difference]) -> list[str]:
-    out = [
+def table(rows: list[Difference], fmi3: bool = True) -> list[str]:
+    out = [] if fmi3 else [
+        "The FMU folder of this job held no FMI 3.0 FMUs (`fmi3/`), so the FMI 3.0 rows are left out; "
+        "`cargo xtask fmus` builds them.",
+        "",
+    ]
+    out += [
         "| scenario | interface | max abs diff θ [rad] | ψ [rad] | Vp [V] | Vy [V] | θ at a 4x finer CS step [rad] | why |",
         "|---|---|---|---|---|---|---|---|",
     ]

@@ -12,12 +12,21 @@ import numpy as np
 
 
 class Staging:
+    """The staging folder lives inside the output folder, so that moving a file into place is a
+    rename on one file system. A job that fails or is interrupted leaves the output folder as it
+    found it: its staging folder goes, and so do the folders it had to make for it."""
+
     def __init__(self, out_dir: Path) -> None:
         self.out_dir = out_dir
         self.dir = out_dir / f".staging-{os.getpid()}"
         self.files: list[str] = []
+        self.made: list[Path] = []
 
     def __enter__(self) -> "Staging":
+        missing = self.out_dir
+        while not missing.exists() and missing.parent != missing:
+            self.made.append(missing)
+            missing = missing.parent
         self.out_dir.mkdir(parents=True, exist_ok=True)
         shutil.rmtree(self.dir, ignore_errors=True)
         self.dir.mkdir()
@@ -40,6 +49,12 @@ class Staging:
                     os.replace(self.dir / name, dest)
         finally:
             shutil.rmtree(self.dir, ignore_errors=True)
+            if exc_type is not None:
+                for d in self.made:
+                    try:
+                        d.rmdir()  # only if still empty: nothing of anyone else's goes
+                    except OSError:
+                        break
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray], names: list[str], quoted: bool = False, digits: int = 17) -> None:

@@ -15,6 +15,7 @@ the one connection that ends at it, system inputs held at 0). Two couplings:
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import zipfile
@@ -29,7 +30,7 @@ from fmpy.ssp.ssd import find_components, read_ssd, read_ssv
 from .cosim import time_grid
 from .fmu import FmuError, Slave
 from .output import write_csv
-from .validate import UsageError, check_run, nearest
+from .validate import UsageError, check_archive, check_fmu, check_run, check_writable_file, nearest
 
 COUPLINGS = ("ordered", "jacobi")
 
@@ -41,6 +42,21 @@ class Node:
     inputs: list[str]
     outputs: list[str]
     feedthrough: set[str] = field(default_factory=set)  # inputs some output depends on
+
+
+def check_ssp(ssp: Path) -> None:
+    """The SSP as an archive, and each FMU it holds as one, before any work: a broken file is one
+    line naming it and its broken part."""
+    import tempfile
+
+    check_archive("", ssp, "SSP", "SystemStructure.ssd")
+    with zipfile.ZipFile(ssp) as z:
+        inner = [n for n in z.namelist() if n.endswith(".fmu")]
+        with tempfile.TemporaryDirectory() as d:
+            for n in inner:
+                p = Path(d) / Path(n).name
+                p.write_bytes(z.read(n))
+                check_fmu("", p, f"{ssp}: {n}")
 
 
 def default_stop_time(ssp: Path) -> float:
@@ -199,22 +215,30 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
     p.add_argument("--coupling", choices=COUPLINGS, default="ordered", help="ordered (default) or jacobi")
     p.add_argument("--out", type=Path, required=True, help="CSV file to write")
     args = p.parse_args(glue_values(list(sys.argv[1:] if argv is None else argv)))
+    from .signals import INTERRUPTED, terminate_as_interrupt
+
+    tmp = args.out.with_name(f".{args.out.name}.{os.getpid()}.tmp")
     try:
-        if not args.ssp.is_file():
-            raise UsageError(f"{args.ssp}: no such file")
-        if args.out.is_dir():
-            raise UsageError(f"--out {args.out}: is a folder; give a CSV file name")
-        cols = run(args.ssp, args.parameter_set, args.stop_time, args.step, args.coupling)
+        with terminate_as_interrupt():
+            check_ssp(args.ssp)
+            check_writable_file("--out", args.out)
+            cols = run(args.ssp, args.parameter_set, args.stop_time, args.step, args.coupling)
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                write_csv(tmp, cols, list(cols))
+                tmp.replace(args.out)
+            finally:
+                tmp.unlink(missing_ok=True)
     except UsageError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
     except FmuError as e:
         print(f"{prog}: {e}; nothing was written", file=sys.stderr)
         return 1
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(tmp, cols, list(cols))
-    tmp.replace(args.out)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted; nothing was written to {args.out}. Run the same command again to start over.",
+              file=sys.stderr)
+        return INTERRUPTED
     print(f"wrote {len(cols['time'])} rows x {len(cols) - 1} signals to {args.out}")
     return 0
 

@@ -231,6 +231,12 @@ def read_spec(path: Path, what: str) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise UsageError(f"{what} {str(path)!r}: no such file") from None
+    except IsADirectoryError:
+        raise UsageError(f"{what} {path}: is a folder; expected a TOML file") from None
+    except OSError as e:
+        raise UsageError(f"{what} {path}: cannot be read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{what} {path}: not a text file (not UTF-8); expected TOML") from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{what} {path}: not valid TOML: {e}") from None
 
@@ -255,3 +261,90 @@ def shipped_spec(text: str, folder: Path, what: str) -> Path:
         return shipped
     names = sorted(x.stem for x in folder.glob("*.toml"))
     raise UsageError(f"spec {text!r}: no such file, and not a shipped {what}{nearest(text, names)}; shipped: {', '.join(names)}")
+
+
+def check_archive(where: str, path: Path, kind: str, member: str, shown: str | None = None) -> None:
+    """A zip archive that a command reads (`kind` "FMU" or "SSP", `member` the file it must hold):
+    missing, not a zip, truncated, damaged or without `member` is one UsageError line naming the
+    file (`where`, then `shown` or the path), before any work. Reading every entry's CRC costs a
+    few milliseconds for our 2-MB files and catches a copy that broke in transit, which would
+    otherwise fail deep inside a run."""
+    import zipfile
+    import zlib
+
+    name = f"{where} {shown or path}".strip()
+    if not path.exists():
+        raise UsageError(f"{name}: no such file")
+    if not path.is_file():
+        raise UsageError(f"{name}: not a file; expected an {kind} (a zip archive)")
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            # A truncated archive can still show a zip: the last one stored inside it (an SSP's
+            # FMU), whose entries then start past the file's first byte, where ours never do.
+            if z.infolist() and min(i.header_offset for i in z.infolist()) > 0:
+                raise zipfile.BadZipFile("its last complete part is an archive stored inside it")
+            damaged = z.testzip()
+    except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as e:
+        raise UsageError(f"{name}: not a readable {kind}: not a zip archive, or truncated ({e})") from None
+    except OSError as e:
+        raise UsageError(f"{name}: cannot be read: {e.strerror or e}") from None
+    if damaged is not None:
+        raise UsageError(f"{name}: damaged {kind}: {damaged} fails its CRC check (copy the file again)")
+    if member not in names:
+        raise UsageError(f"{name}: a zip archive without {member}, so not an {kind}")
+
+
+def check_fmu(where: str, path: Path, shown: str | None = None) -> None:
+    """An FMU that a command will load: a sound archive with a model description that parses."""
+    check_archive(where, path, "FMU", "modelDescription.xml", shown)
+    try:
+        read_model_description(str(path), validate=False)
+    except Exception as e:  # noqa: BLE001 - lxml's, fmpy's and the XML's own errors: all mean "not an FMU we can read"
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise UsageError(f"{where} {shown or path}".strip() + f": its modelDescription.xml cannot be read: {first}") from None
+
+
+def _unwritable(path: Path) -> str | None:
+    """Why a folder cannot be made and written, found by doing it (permission bits do not tell
+    root, /proc or a read-only mount apart), leaving nothing behind: the folders this made are
+    removed again. None when it can."""
+    import tempfile
+
+    if path.exists() and not path.is_dir():
+        return "exists and is not a folder"
+    made: list[Path] = []
+    missing = path
+    while not missing.exists() and missing.parent != missing:
+        made.append(missing)
+        missing = missing.parent
+    try:
+        for d in reversed(made):
+            d.mkdir()
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as e:
+        return f"cannot be made or written ({e.strerror or e})"
+    finally:
+        for d in made:
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+    return None
+
+
+def check_writable_dir(where: str, path: Path) -> None:
+    """An output folder that can be made and written, or one UsageError line."""
+    why = _unwritable(path)
+    if why is not None:
+        raise UsageError(f"{where} {path}: {why}")
+
+
+def check_writable_file(where: str, path: Path) -> None:
+    """An output file whose folder can be made and written (the file itself is not made)."""
+    if path.is_dir():
+        raise UsageError(f"{where} {path}: is a folder; give a file name")
+    why = _unwritable(path.parent if str(path.parent) else Path("."))
+    if why is not None:
+        raise UsageError(f"{where} {path}: its folder {why}")

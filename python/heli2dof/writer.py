@@ -122,7 +122,7 @@ def draw_all(jobs: list[tuple[str, Path, Callable[[Path], None]]], stage: Callab
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], cosim: CoSimulation, csv_mode: str,
                   stage: Callable[[str], None], interface: str = "cs", thresholds: bool = True,
-                  job: report.Job = report.Job()) -> None:
+                  job: report.Job = report.Job(), fmi3: bool = True) -> None:
     fmu_dir, fmi = cosim.fmu_dir, cosim.fmi
     stage(f"metrics of {len(results)} runs")
     metrics = [run_metrics(r) for r in results]
@@ -151,7 +151,8 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     extra = beyond_summary(beyond) if beyond else []
     main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
     diffs, curves = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
-                                       (interface, fmi), stage, cs2=(cosim if cosim.fmi == 2 else CoSimulation.for_job(fmu_dir, 2)).run)
+                                       (interface, fmi), stage, cs2=(cosim if cosim.fmi == 2 else CoSimulation.for_job(fmu_dir, 2)).run,
+                                       fmi3=fmi3)
     if curves:
         stage("figure: fig_interfaces.png")
         figures.interfaces_figure(curves, main_srasmc[0].spec.step, st.path("fig_interfaces.png"))
@@ -160,7 +161,7 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     rig_lines = rig.section(metrics, specs, ran_rig, rig_titles, found, figs,
                                                    lambda c: report.modified_note(job) + report.claims_table(c), left_out) if ran_rig else []
     st.path("report.md").write_text(report.render(specs, [m for m in metrics if m["variant"] not in rig_variants], claims, figs,
-                                                  variant_titles, extra, interfaces.table(diffs) if diffs else [], interface, fmi,
+                                                  variant_titles, extra, interfaces.table(diffs, fmi3) if diffs else [], interface, fmi,
                                                   rig_lines, job))
     st.path("claims.txt").write_text("\n".join(report.modified_note(job) + report.claims_table(claims)) + "\n")
     with open(st.path("metrics.json"), "w") as f:

@@ -1,7 +1,8 @@
-"""The README's code snippets by section, and how to run them exactly as printed, from the project
-root, the way a user following the README runs them. The README tests are split by section so that
-the suite's workers run them side by side; together they run every snippet (test_readme.py holds
-that), each file its sections' in order."""
+"""The README's code snippets by section, and how to run them exactly as printed, the way a user
+following the README runs them from the project root: in a scratch copy of that root (`scratch`),
+so that the suite never replaces a user's own `results/` or `target/demo*`. The README tests are
+split by section so that the suite's workers run them side by side; together they run every
+snippet (test_readme.py holds that), each file its sections' in order."""
 
 from __future__ import annotations
 
@@ -36,18 +37,45 @@ def snippets(sections: tuple[str, ...] | None = None, apart: bool = False) -> li
     return out
 
 
+# What a scratch project does not take from the real one: the outputs the snippets write (results/,
+# target/demo*, ...), cargo's configuration (written anew, below) and the history.
+NOT_SHARED = ("results", "target", ".cargo", ".git")
+ALIAS = 'xtask = "run --quiet --package xtask-launch --target-dir target/xtask --"'
+
+
+def scratch(where: Path) -> Path:
+    """A folder that looks like the project root to the snippets: every entry of the root linked,
+    but for the outputs, and `target/fmu` linked alone inside a `target/` of its own. Its
+    `.cargo/config.toml` is the project's, with the `cargo xtask` alias pointing at the project's
+    own manifest and xtask build, so that `cargo xtask ...` runs the same build of xtask (nothing
+    is rebuilt for the other path) with this folder as its working directory: what the commands
+    write lands here."""
+    where.mkdir(parents=True, exist_ok=True)
+    for entry in ROOT.iterdir():
+        if entry.name not in NOT_SHARED:
+            (where / entry.name).symlink_to(entry)
+    (where / "target").mkdir()
+    (where / "target" / "fmu").symlink_to(ROOT / "target" / "fmu")
+    config = (ROOT / ".cargo" / "config.toml").read_text()
+    assert ALIAS in config, "the cargo xtask alias changed: update readme_snippets.ALIAS"
+    (where / ".cargo").mkdir()
+    (where / ".cargo" / "config.toml").write_text(config.replace(ALIAS, ALIAS.replace(
+        "--package", f"--manifest-path {ROOT / 'Cargo.toml'} --package").replace("target/xtask", str(ROOT / "target" / "xtask"))))
+    return where
+
+
 def user_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
 
 
-def run(pieces: list[tuple[str, str, str]]) -> int:
-    """Run the snippets in order; commands ending in `&` (a scheduler, workers) run in the
-    background, each in its own session, and are stopped at the end by their process group.
-    Returns how many commands and Python snippets ran."""
+def run(pieces: list[tuple[str, str, str]], cwd: Path) -> int:
+    """Run the snippets in order in `cwd` (a `scratch` folder); commands ending in `&` (a
+    scheduler, workers) run in the background, each in its own session, and are stopped at the
+    end by their process group. Returns how many commands and Python snippets ran."""
     env = user_env()
     background: list[subprocess.Popen[bytes]] = []
     try:
-        ran = _run(pieces, env, background)
+        ran = _run(pieces, env, background, cwd)
     finally:
         for p in background:
             if p.poll() is None:
@@ -62,11 +90,11 @@ def run(pieces: list[tuple[str, str, str]]) -> int:
     return ran
 
 
-def _run(pieces: list[tuple[str, str, str]], env: dict[str, str], background: list[subprocess.Popen[bytes]]) -> int:
+def _run(pieces: list[tuple[str, str, str]], env: dict[str, str], background: list[subprocess.Popen[bytes]], cwd: Path) -> int:
     ran = 0
     for _section, lang, body in pieces:
         if lang == "python":
-            r = subprocess.run([sys.executable, "-c", body], cwd=ROOT, capture_output=True, text=True, env=env, timeout=600)
+            r = subprocess.run([sys.executable, "-c", body], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
             assert r.returncode == 0, f"README snippet failed:\n{body}\n{r.stderr[-3000:]}"
             ran += 1
             continue
@@ -79,11 +107,11 @@ def _run(pieces: list[tuple[str, str, str]], env: dict[str, str], background: li
                 assert os.environ.get("HELI2DOF_XTASK_TEST") == "1" or "PYTEST_CURRENT_TEST" in os.environ
                 continue
             if cmd.endswith("&"):
-                background.append(subprocess.Popen(shlex.split(cmd[:-1]), cwd=ROOT, env=env, start_new_session=True,
+                background.append(subprocess.Popen(shlex.split(cmd[:-1]), cwd=cwd, env=env, start_new_session=True,
                                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
                 ran += 1
                 continue
-            r = subprocess.run(shlex.split(cmd), cwd=ROOT, capture_output=True, text=True, env=env, timeout=900)
+            r = subprocess.run(shlex.split(cmd), cwd=cwd, capture_output=True, text=True, env=env, timeout=900)
             assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-3000:]}"
             ran += 1
     return ran

@@ -3,21 +3,20 @@ tuning of both laws for the laboratory rig, with its verification."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
 
-from readme_snippets import ROOT, run, snippets
+from readme_snippets import run, scratch, snippets
 
 # About 350 s on 2 cores: started first (conftest.py).
 pytestmark = pytest.mark.long(350)
 
 
-def test_the_readme_tuning_runs_as_printed(fmu_dir: Path) -> None:
-    tune = ROOT / "target" / "demo-tune"
-    shutil.rmtree(tune, ignore_errors=True)
-    assert run(snippets(("Tuning",))) >= 1
+def test_the_readme_tuning_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
+    project = scratch(tmp_path / "project")
+    tune = project / "target" / "demo-tune"
+    assert run(snippets(("Tuning",)), project) >= 1
     import pyarrow.parquet as pq
 
     laws = pq.read_table(tune / "trials.parquet").column("law").to_pylist()

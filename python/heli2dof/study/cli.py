@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 SHIPPED = Path(__file__).resolve().parent.parent / "studies"
 
@@ -71,9 +69,6 @@ def stage(t0: float, text: str) -> None:
     print(f"study: {text} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
 
-def _interrupt(_sig: int, _frame: Any) -> None:
-    raise KeyboardInterrupt
-
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
     args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -121,48 +116,48 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
+    from ..signals import INTERRUPTED, terminate_as_interrupt
     from .execute import ChunkFailed, execute, start_out
     from .report import write_report
 
     todo = [i for i in range(plan.n_chunks) if i not in done]
-    old = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        if todo and cluster is None:
-            try:
-                cluster = connect(None, args.workers)
-            except UsageError as e:
-                print(f"{prog}: {e}", file=sys.stderr)
-                return 2
-        start_out(out, plan)
-        per_worker = plan.n_chunks / max(1, workers)
-        stage(t0, f"{spec.title}: {smp.n} samples x {len(spec.laws)} laws = {plan.n_runs} runs in {plan.n_chunks} "
-              f"chunks of {plan.chunk_size} (about {per_worker:.3g} per worker of {workers}), {args.engine} engine"
-              + (f"; resuming: {len(done)} chunks on disk, {len(todo)} to run" if args.resume else ""))
-        ran, seconds = 0, 0.0
-        if cluster is not None:
-            stage(t0, f"on a {cluster.describe}")
-            seconds = execute(plan, out, todo, cluster, fmus, show)
-            ran = sum(len(plan.chunk_runs(i)) for i in todo)
-        stage(t0, "analysis, figures and study.md")
-        info = {"samples": smp.n, "runs": plan.n_runs, "engine": args.engine, "ran": ran, "seconds": seconds,
-                "resumed": len(done), "cluster": cluster.describe if cluster else "(nothing left to run)"}
-        figs = write_report(spec, out, info)
-    except (KeyboardInterrupt, ChunkFailed) as e:
-        from .execute import done_chunks
+    with terminate_as_interrupt():
+        try:
+            if todo and cluster is None:
+                try:
+                    cluster = connect(None, args.workers)
+                except UsageError as e:
+                    print(f"{prog}: {e}", file=sys.stderr)
+                    return 2
+            start_out(out, plan)
+            per_worker = plan.n_chunks / max(1, workers)
+            stage(t0, f"{spec.title}: {smp.n} samples x {len(spec.laws)} laws = {plan.n_runs} runs in {plan.n_chunks} "
+                  f"chunks of {plan.chunk_size} (about {per_worker:.3g} per worker of {workers}), {args.engine} engine"
+                  + (f"; resuming: {len(done)} chunks on disk, {len(todo)} to run" if args.resume else ""))
+            ran, seconds = 0, 0.0
+            if cluster is not None:
+                stage(t0, f"on a {cluster.describe}")
+                seconds = execute(plan, out, todo, cluster, fmus, show)
+                ran = sum(len(plan.chunk_runs(i)) for i in todo)
+            stage(t0, "analysis, figures and study.md")
+            info = {"samples": smp.n, "runs": plan.n_runs, "engine": args.engine, "ran": ran, "seconds": seconds,
+                    "resumed": len(done), "cluster": cluster.describe if cluster else "(nothing left to run)"}
+            figs = write_report(spec, out, info)
+        except (KeyboardInterrupt, ChunkFailed) as e:
+            from .execute import done_chunks
 
-        have = len(done_chunks(out, plan))
-        if isinstance(e, ChunkFailed):
-            print(f"{prog}: {e}; {have} of {plan.n_chunks} chunks are in {out}/runs/ (fix the cause, then "
-                  f"continue with --resume)", file=sys.stderr)
-            return 1
+            have = len(done_chunks(out, plan))
+            if isinstance(e, ChunkFailed):
+                print(f"{prog}: {e}; {have} of {plan.n_chunks} chunks are in {out}/runs/ (fix the cause, then "
+                      f"continue with --resume)", file=sys.stderr)
+                return 1
 
-        print(f"\n{prog}: interrupted; {have} of {plan.n_chunks} chunks are in {out}/runs/. "
-              f"Continue with: {prog} {args.spec} --out {out} --resume", file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
-        if cluster is not None:
-            cluster.close()
+            print(f"\n{prog}: interrupted; {have} of {plan.n_chunks} chunks are in {out}/runs/. "
+                  f"Continue with: {prog} {args.spec} --out {out} --resume", file=sys.stderr)
+            return INTERRUPTED
+        finally:
+            if cluster is not None:
+                cluster.close()
     print(f"wrote {out}/study.md, {len(figs)} figures and {plan.n_runs} rows in {out}/runs/ "
           f"({time.perf_counter() - t0:.1f} s)")
     return 0

@@ -26,7 +26,7 @@ from typing import Any, Callable
 import numpy as np
 from distributed import WorkerPlugin
 
-from ..validate import UsageError
+from ..validate import UsageError, check_fmu, check_writable_dir
 from .design import Samples, radius, run_for
 from .engines import METRIC_COLUMNS, Engine, open_engine
 from .spec import Spec
@@ -244,6 +244,7 @@ def prepare_out(out: Path, plan: Plan, resume: bool) -> set[int]:
         raise UsageError(f"--out {out}: holds a study already; continue it with --resume, or choose another --out")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty folder; choose a new or empty folder")
+    check_writable_dir("--out", out)
     return set()
 
 
@@ -338,8 +339,9 @@ def read_fmus(fmu_dir: Path) -> dict[str, bytes]:
     out: dict[str, bytes] = {}
     for name in FMU_FILES:
         p = fmu_dir / name
-        if not p.is_file():
+        if not p.exists():
             raise UsageError(f"--fmu-dir {fmu_dir}: no {name} (build the FMUs with `cargo xtask fmus`)")
+        check_fmu("--fmu-dir", p)
         out[name] = p.read_bytes()
     return out
 

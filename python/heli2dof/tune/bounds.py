@@ -238,9 +238,35 @@ def _short(what: str) -> str:
     return what.split(" (")[0]
 
 
+# One colour and one marker per condition, none shared.
+STYLES = {"rig": ("tab:red", "o", "-"), "no_lag": ("tab:blue", "s", "-"), "no_sensors": ("tab:green", "^", "-"),
+          "no_dead_band": ("tab:purple", "D", "-"), "no_stops": ("tab:orange", "P", "-"),
+          "paper_plant": ("black", "v", "-"), "lag_only": ("tab:brown", "*", "--")}
+
+
+def same_curves(points: list[Point]) -> dict[str, str]:
+    """For each condition whose curve equals an earlier condition's (the same factors, the same
+    errors to 1e-9 relative, the same divergences), the first such condition: drawn one over the
+    other, the later curve would hide the earlier one, so the legend says so."""
+    curves: dict[str, dict[float, float]] = {}
+    for p in points:
+        curves.setdefault(p.condition, {})[p.factor] = p.worst_error
+    out: dict[str, str] = {}
+    names = [n for n, *_ in CONDITIONS if n in curves]
+    for i, name in enumerate(names):
+        for earlier in names[:i]:
+            a, b = curves[name], curves[earlier]
+            if a.keys() == b.keys() and all(
+                    (math.isinf(a[f]) and math.isinf(b[f])) or math.isclose(a[f], b[f], rel_tol=1e-9) for f in a):
+                out[name] = out.get(earlier, earlier)
+                break
+    return out
+
+
 def figure(specs: tuple[TuneSpec, ...], sweeps: dict[str, tuple[dict[str, Any], list[Point]]], path: Path) -> None:
-    """Worst error against f, a panel per law, a curve per condition; a diverged point sits on
-    the top edge as an x."""
+    """Worst error against f, a panel per law, a curve per condition, each in its own colour and
+    marker; a curve equal to an earlier one is drawn hollow around it and named "same as" in the
+    legend; diverged points sit in a band above the axis, labelled."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -249,44 +275,46 @@ def figure(specs: tuple[TuneSpec, ...], sweeps: dict[str, tuple[dict[str, Any], 
     from ..figures import write_png
 
     shown = [s for s in specs if s.law in sweeps]
-    fig, axes = plt.subplots(1, len(shown), figsize=(6.2 * len(shown), 4.6), squeeze=False)
-    styles = {"rig": ("tab:red", "o", "-"), "no_lag": ("tab:blue", "s", "-"), "no_sensors": ("tab:green", "^", "-"),
-              "no_dead_band": ("tab:purple", "D", "-"), "no_stops": ("tab:orange", "P", "-"),
-              "paper_plant": ("k", "v", "-"), "lag_only": ("tab:red", "*", "--")}
-    for ax, spec in zip(axes[0], shown):
+    fig = plt.figure(figsize=(6.4 * len(shown), 6.4), layout="constrained")
+    grid = fig.add_gridspec(2, len(shown), height_ratios=(1, 9))
+    what_of = {n: w for n, w, *_ in CONDITIONS}
+    for col, spec in enumerate(shown):
+        band = fig.add_subplot(grid[0, col])
+        ax = fig.add_subplot(grid[1, col], sharex=band)
         values, points = sweeps[spec.law]
-        finite = [p.worst_error for p in points if math.isfinite(p.worst_error)]
-        top = max(finite) * 3 if finite else 1e3
+        same = same_curves(points)
+        any_diverged = False
         for name, what, _p, _c in CONDITIONS:
             ps = sorted((p for p in points if p.condition == name), key=lambda p: p.factor)
             if not ps:
                 continue
-            colour, marker, line = styles[name]
+            colour, marker, line = STYLES[name]
             f = np.array([p.factor for p in ps])
             e = np.array([p.worst_error for p in ps])
             ok = np.isfinite(e)
-            ax.plot(f[ok], e[ok], line, marker=marker, c=colour, ms=4, label=what)
+            label = what if name not in same else f"{what} (same as: {what_of[same[name]]})"
+            hollow = {"mfc": "none", "ms": 9, "mew": 1.4} if name in same else {"ms": 4}
+            ax.plot(f[ok], e[ok], line, marker=marker, c=colour, label=label, **hollow)  # type: ignore[arg-type]
             if (~ok).any():
-                ax.scatter(f[~ok], np.full((~ok).sum(), top), marker="x", c=colour, s=40)
-        ax.axhline(spec.bound, ls="--", c="k", lw=1, label=f"{spec.bound:g} % bound")
+                any_diverged = True
+                band.scatter(f[~ok], np.zeros(int((~ok).sum())), marker=marker, c=colour, s=30)
+        band.set_ylim(-1, 1)
+        band.set_yticks([])
+        band.set_ylabel("diverged", rotation=0, ha="right", va="center", fontsize=8)
+        band.tick_params(labelbottom=False)
+        band.set_title(f"{spec.law.upper()}" + ("" if any_diverged else " (no run diverged)"), fontsize=10)
+        band.grid(True, axis="x", which="both", alpha=0.3)
+        ax.axhline(spec.bound, ls="--", c="0.3", lw=1, label=f"{spec.bound:g} % bound")
         ax.axvline(1.0, ls=":", c="0.5", lw=1)
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        sec = ax.secondary_xaxis("top", functions=(lambda f, s=spec, v=values: f * bandwidth(s, v, 1.0),
-                                                   lambda w, s=spec, v=values: w / bandwidth(s, v, 1.0)))
+        sec = band.secondary_xaxis("top", functions=(lambda f, s=spec, v=values: f * bandwidth(s, v, 1.0),
+                                                     lambda w, s=spec, v=values: w / bandwidth(s, v, 1.0)))
         sec.set_xlabel("loop bandwidth max(c, K) [rad/s]", fontsize=8)
-        ax.set_xlabel("f: c and K of the most accurate design scaled by f (x on top: diverged)")
+        ax.set_xlabel("f: c and K of the most accurate design scaled by f")
         ax.set_ylabel("worst max error after the move [%]")
-        ax.set_title(f"{spec.law.upper()}", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    for ax in axes[0][1:]:
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
-                handles.append(h)
-                labels.append(lab)
-    fig.legend(handles, labels, fontsize=7.5, loc="lower center", ncol=2, frameon=False)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=1, frameon=False)
     fig.suptitle(f"{specs[0].title}: what bounds the error", fontsize=10)
-    fig.tight_layout(rect=(0, 0.17, 1, 1))
     write_png(fig, path)
     plt.close(fig)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -53,9 +52,6 @@ def stage(t0: float, text: str) -> None:
     print(f"tune: {text} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
 
-def _interrupt(_sig: int, _frame: Any) -> None:
-    raise KeyboardInterrupt
-
 
 def manifest(specs: tuple[Any, ...], fmu_sha: str) -> dict[str, Any]:
     import hashlib
@@ -66,7 +62,7 @@ def manifest(specs: tuple[Any, ...], fmu_sha: str) -> dict[str, Any]:
 
 def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
     """Check --out against --resume before any work, writing nothing."""
-    from ..validate import UsageError
+    from ..validate import UsageError, check_writable_dir
     from .optimize import JOURNAL
 
     path = out / MANIFEST
@@ -86,6 +82,7 @@ def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
         raise UsageError(f"--out {out}: holds a tuning already; continue it with --resume, or choose another --out")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty folder; choose a new or empty folder")
+    check_writable_dir("--out", out)
 
 
 def _reporter(spec: Any, study: Any, t0: float, quiet: bool) -> Any:
@@ -201,55 +198,55 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
+    from ..signals import INTERRUPTED, terminate_as_interrupt
     from .report import write_report
     from .results import pareto_figure, write_design, write_trials
 
-    old = signal.signal(signal.SIGTERM, _interrupt)
     rows_by: dict[str, Any] = {}
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        if not (out / MANIFEST).exists():
-            tmp = out / f".{MANIFEST}.tmp"
-            tmp.write_text(json.dumps(man, indent=1, sort_keys=True))
-            os.replace(tmp, out / MANIFEST)
-        from ..study.execute import FmuShipment
+    with terminate_as_interrupt():
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            if not (out / MANIFEST).exists():
+                tmp = out / f".{MANIFEST}.tmp"
+                tmp.write_text(json.dumps(man, indent=1, sort_keys=True))
+                os.replace(tmp, out / MANIFEST)
+            from ..study.execute import FmuShipment
 
-        ship = FmuShipment(fmus)
-        cluster.client.register_plugin(ship, name=ship.name)
-        studies, refs, chosen, info = [], {}, {}, {}
-        for s in specs:
-            law = _tune_law(s, out, cluster, ship, fmus, args.resume, args.no_progress, t0)
-            studies.append(law.study)
-            refs[s.law], rows_by[s.law], info[s.law] = law.reference, law.rows, law.info
-            if law.chosen is not None:
-                chosen[s.law] = law.chosen
-        write_trials(specs, studies, out)
-        if chosen:
-            write_design(specs, out, chosen)
-        pareto_figure(specs, rows_by, refs, chosen, out / "pareto.png")
-        verify: dict[str, Any] = {}
-        bounds: dict[str, list[str]] = {}
-        drew = False
-        if chosen and spec.verify_scenarios and not args.no_verify:
-            bounds, drew = _what_bounds(specs, rows_by, out, cluster, ship, t0)
-            from .verify import run_verification
+            ship = FmuShipment(fmus)
+            cluster.client.register_plugin(ship, name=ship.name)
+            studies, refs, chosen, info = [], {}, {}, {}
+            for s in specs:
+                law = _tune_law(s, out, cluster, ship, fmus, args.resume, args.no_progress, t0)
+                studies.append(law.study)
+                refs[s.law], rows_by[s.law], info[s.law] = law.reference, law.rows, law.info
+                if law.chosen is not None:
+                    chosen[s.law] = law.chosen
+            write_trials(specs, studies, out)
+            if chosen:
+                write_design(specs, out, chosen)
+            pareto_figure(specs, rows_by, refs, chosen, out / "pareto.png")
+            verify: dict[str, Any] = {}
+            bounds: dict[str, list[str]] = {}
+            drew = False
+            if chosen and spec.verify_scenarios and not args.no_verify:
+                bounds, drew = _what_bounds(specs, rows_by, out, cluster, ship, t0)
+                from .verify import run_verification
 
-            # The verification's studies run on this cluster: each would otherwise start (and
-            # stop) a local cluster of its own.
-            verify = run_verification(specs, list(chosen), out, args.fmu_dir, lambda text: stage(t0, text),
-                                      not args.no_progress, cluster.address)
-        write_report(specs, out, rows_by, refs, chosen, verify, info, bounds, drew)
-    except KeyboardInterrupt:
-        from .optimize import told_of
+                # The verification's studies run on this cluster: each would otherwise start (and
+                # stop) a local cluster of its own.
+                verify = run_verification(specs, list(chosen), out, args.fmu_dir, lambda text: stage(t0, text),
+                                          not args.no_progress, cluster.address)
+            write_report(specs, out, rows_by, refs, chosen, verify, info, bounds, drew)
+        except KeyboardInterrupt:
+            from .optimize import told_of
 
-        have = ", ".join(f"{told_of(s, out)} of {s.trials} {s.law.upper()} trials" for s in specs)
-        print(f"\n{prog}: interrupted; {have} are in {out}/optuna.log. Continue with: {prog} {args.spec} --out {out} --resume",
-              file=sys.stderr)
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
-        if cluster is not None:
-            cluster.close()
+            have = ", ".join(f"{told_of(s, out)} of {s.trials} {s.law.upper()} trials" for s in specs)
+            print(f"\n{prog}: interrupted; {have} are in {out}/optuna.log. Continue with: {prog} {args.spec} --out {out} --resume",
+                  file=sys.stderr)
+            return INTERRUPTED
+        finally:
+            if cluster is not None:
+                cluster.close()
     rs = [r for v in rows_by.values() for r in v]
     print(f"wrote {out}/tune.md, pareto.png, {len(rs)} trials in {out}/trials.parquet"
           + (f" and the chosen designs in {out}/tuned.toml" if chosen else "")
