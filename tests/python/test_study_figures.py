@@ -60,6 +60,18 @@ parameter = "tau_p"
 kind = "absolute"
 range = [0.0, 0.08]
 """
+DIVERGES = """
+title = "One quantity, some runs diverge"
+variant = "rig_lag"
+[design]
+kind = "grid"
+levels = [7]
+[[quantity]]
+name = "motor_lag"
+parameters = ["tau_p", "tau_y"]
+kind = "absolute"
+range = [0.0, 0.3]
+"""
 NONE_PASS = """
 title = "Nothing meets the bound"
 [criterion]
@@ -160,14 +172,52 @@ def test_maps(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any], body: str,
         assert "Best: max_error_pct" in head and "The passing samples span" in head
 
 
+def sweep_axes(fig: Any) -> tuple[Any, Any]:
+    """The sweep's band of diverged runs above its axis, and the axis."""
+    band = [a for a in axes_of(fig) if a.get_label() == "diverged band"]
+    main = [a for a in axes_of(fig) if a.get_label() != "diverged band"]
+    assert len(band) == 1 and len(main) == 1, [a.get_label() for a in axes_of(fig)]
+    return band[0], main[0]
+
+
 def test_a_one_quantity_grid_is_a_sweep(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any]) -> None:
     out, caught = run_study(tmp_path, fmu_dir, ONE)
     assert caught == [], [str(w.message) for w in caught]
     (fig,) = [f for f in kept_figures if f is not None]
-    (ax,) = axes_of(fig)
+    band, ax = sweep_axes(fig)
     assert ax.get_xlim() == (0.0, 0.08) and ax.get_yscale() == "log" and ax.get_xlabel() == "tau_p [s]"
+    # The axis in words with its unit, not the column's name.
+    assert "largest tracking error after the move" in ax.get_ylabel() and "[% of the target]" in ax.get_ylabel()
+    assert "max_error_pct" not in ax.get_ylabel()
     assert texts_outside(fig) == []
     assert "![fig_sweep](fig_sweep.png)" in (out / "study.md").read_text()
+
+
+def test_a_sweep_puts_diverged_runs_in_a_band_above_the_axis(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any]) -> None:
+    """A diverged run has no error to draw: it sits in the labelled band, never on the log axis
+    among the best runs, and the law's curve breaks at it instead of bridging it."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    out, caught = run_study(tmp_path, fmu_dir, DIVERGES)
+    assert caught == [], [str(w.message) for w in caught]
+    rows = pq.read_table(out / "runs").to_pylist()
+    lost = {(r["law"], r["motor_lag"]) for r in rows if r["status"] != "ok"}
+    assert lost, "the spec no longer makes a run diverge: choose a longer lag"
+    (fig,) = [f for f in kept_figures if f is not None]
+    band, ax = sweep_axes(fig)
+    in_band = sorted(float(x) for c in band.collections for x, _ in c.get_offsets())
+    assert in_band == sorted(x for _, x in lost)
+    assert "diverged" in band.get_ylabel() and any("diverged or failed" in t.get_text() for t in band.get_legend().get_texts())
+    low = ax.get_ylim()[0]
+    for line in ax.get_lines():
+        xs, ys = (np.asarray(a, dtype=float) for a in line.get_data())
+        for law, x in lost:
+            if line.get_label().lower() == law:
+                at = ys[np.isclose(xs, x)]
+                assert at.size == 1 and np.isnan(at[0]), (law, x, at)
+        assert not np.any(ys[np.isfinite(ys)] < low)
+    assert texts_outside(fig) == []
 
 
 def test_sampled_figures_with_a_five_parameter_quantity(tmp_path: Path, fmu_dir: Path, kept_figures: list[Any]) -> None:

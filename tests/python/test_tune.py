@@ -5,6 +5,7 @@ design runs in every route (fmpy master, native runner, SSP under fmpy and under
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -337,3 +338,62 @@ def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, law: 
                      parameter_set=read_ssv(str(ssp), resource=f"resources/S3_{variant}.ssv"))
     jac = sspmaster.run(ssp, f"S3_{variant}", spec.stop_time, spec.step, "jacobi")
     assert np.array_equal(r["plant.theta"], jac["plant.theta"])
+
+
+def test_the_bandwidth_figure_tells_every_condition_apart(tuned: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """bandwidth.png, drawn again from bounds.json: a colour and a marker per condition, none
+    shared; a curve equal to an earlier one named "same as" it in the legend (drawn one over
+    the other, it would hide it); diverged points in the labelled band, not on the error axis;
+    every text inside the canvas; no warning."""
+    import math
+    import warnings
+
+    import matplotlib.pyplot as plt
+    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.tune import bounds
+    from heli2dof.tune.spec import load_spec
+    from heli2dof.validate import Catalogue
+    from test_study_figures import texts_outside
+
+    specs = load_spec(tuned.parent / "small.toml", Catalogue.load(fmu_dir / "Heli2DofPlant.fmu",
+                                                                  fmu_dir / "Heli2DofController.fmu"), DEFAULT_SCENARIOS)
+    data = json.loads((tuned / "bounds.json").read_text())
+    sweeps = {law: (d["design"], [bounds.Point(p["condition"], p["factor"],
+                                               math.inf if p["worst_error_pct"] is None else p["worst_error_pct"],
+                                               p["diverged"]) for p in d["points"]]) for law, d in data.items()}
+    assert len(set(bounds.STYLES.values())) == len(bounds.STYLES)
+    assert len({c for c, _, _ in bounds.STYLES.values()}) == len(bounds.STYLES), "two conditions share a colour"
+    kept: list[object] = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.append(fig))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        bounds.figure(specs, sweeps, tuned.parent / "bandwidth-again.png")
+    assert [str(w.message) for w in caught] == []
+    fig = next(f for f in kept if f is not None)
+    what = {n: w for n, w, *_ in bounds.CONDITIONS}
+    panels = [a for a in fig.axes if a.get_legend() is not None]  # type: ignore[attr-defined]
+    assert len(panels) == 2
+    for ax, law in zip(panels, ("srasmc", "smc")):
+        same = bounds.same_curves(sweeps[law][1])
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        for name in {p.condition for p in sweeps[law][1]}:
+            want = what[name] + (f" (same as: {what[same[name]]})" if name in same else "")
+            assert want in labels, (law, want, labels)
+        assert ax.get_yscale() == "log"
+        for line in ax.get_lines():
+            ys = np.asarray(line.get_ydata(), dtype=float)
+            assert np.all(np.isfinite(ys)), "a diverged point drawn on the error axis"
+    assert texts_outside(fig) == []
+    for f in kept:
+        if f is not None:
+            monkeypatch.undo()
+            plt.close(f)  # type: ignore[arg-type]
+
+
+def test_same_curves_names_the_first_identical_condition() -> None:
+    from heli2dof.tune.bounds import Point, same_curves
+
+    pts = [Point(c, f, e, 0) for c, es in (("rig", (1.0, 2.0)), ("no_lag", (0.5, 0.7)), ("no_sensors", (0.5, 0.7)),
+                                           ("no_dead_band", (0.5, 0.7)), ("no_stops", (0.5, math.inf)))
+           for f, e in zip((0.5, 1.0), es)]
+    assert same_curves(pts) == {"no_sensors": "no_lag", "no_dead_band": "no_lag"}

@@ -27,6 +27,21 @@ FLOOR = 1e-4  # % : errors below this are drawn at it on the log colour scale
 BOUND_STYLE = {"color": "white", "lw": 1.6, "path_effects": [pe.withStroke(linewidth=3.2, foreground="black")]}
 
 
+# The criterion's metric in words, with its unit, for an axis.
+METRIC_WORDS = {
+    "max_error": "largest tracking error after the move, worse axis [% of the target]",
+    "rms_error": "RMS tracking error after the move, worse axis [% of the target]",
+    "settling_time": "2 % settling time, worse axis [s]",
+    "total_variation": "total variation of the voltage, worse axis [V]",
+    "peak_voltage": "peak voltage, worse axis [V]",
+    "hf_rms": "high-frequency RMS of the voltage, worse axis [V]",
+}
+
+
+def metric_words(spec: Spec) -> str:
+    return METRIC_WORDS.get(spec.criterion_metric, spec.criterion_column)
+
+
 def _qlabel(q: Quantity, width: int = 48) -> str:
     return textwrap.fill(q.label, width)
 
@@ -110,7 +125,7 @@ def robustness_map(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
         _axis(ax, qb, "y", b[0, :])
         _legend(ax, loc="lower left", fontsize=8, framealpha=0.85)
     if im is not None:
-        fig.colorbar(im, ax=list(axes[0]), label=f"{col} (worst axis), log scale", shrink=0.9)
+        fig.colorbar(im, ax=list(axes[0]), label=textwrap.fill(f"{metric_words(spec)}, log scale", 50), shrink=0.9)
     fig.suptitle(textwrap.fill(f"{spec.title} ({spec.base.scenario} base run)", 110), fontsize=10)
     fig.set_layout_engine("constrained")
     fig.savefig(path, dpi=110)
@@ -119,13 +134,19 @@ def robustness_map(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
 
 
 def sweep(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
-    """A grid of one quantity: the criterion against it, both laws in one panel, the bound."""
+    """A grid of one quantity: the criterion against it, both laws in one panel, the bound; runs
+    that diverged or failed have no value to draw, so they sit in a labelled band above the
+    axis, where they cannot be read as the best runs."""
     (q,) = spec.quantities
     col = spec.criterion_column
-    fig, ax = plt.subplots(figsize=(6.6, 4.4))
+    fig, (band, ax) = plt.subplots(2, 1, figsize=(6.6, 4.9), sharex=True, gridspec_kw={"height_ratios": (1, 8)},
+                                   layout="constrained")
+    band.set_label("diverged band")
     colors = {"srasmc": "tab:blue", "smc": "tab:red"}
+    markers = {"srasmc": "o", "smc": "s"}
     levels = np.array([])
-    for law in spec.laws:
+    lost = 0
+    for i, law in enumerate(spec.laws):
         r = law_rows(rows, law)
         x = np.asarray(r[q.name], dtype=float)
         v = np.asarray(r[col], dtype=float)
@@ -133,18 +154,30 @@ def sweep(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
         x, v = x[order], v[order]
         levels = x
         ok = np.isfinite(v)
-        ax.plot(x[ok], np.maximum(v[ok], FLOOR), marker="o", ms=3, color=colors.get(law), label=LABEL.get(law, law))
+        # NaN where a run has no value: the line breaks there instead of bridging the gap.
+        ax.plot(x, np.where(ok, np.maximum(np.where(ok, v, 1.0), FLOOR), np.nan), marker=markers.get(law, "o"), ms=3,
+                color=colors.get(law), label=LABEL.get(law, law))
         if (~ok).any():
-            ax.scatter(x[~ok], np.full(int((~ok).sum()), FLOOR), marker="x", color=colors.get(law),
-                       label=f"{LABEL.get(law, law)}: diverged or failed ({int((~ok).sum())})")
+            lost += int((~ok).sum())
+            band.scatter(x[~ok], np.full(int((~ok).sum()), i), marker="x", s=30, color=colors.get(law),
+                         label=f"{LABEL.get(law, law)}: {int((~ok).sum())} diverged or failed")
+    band.set_ylim(-0.8, len(spec.laws) - 0.2)
+    band.set_yticks([])
+    band.set_ylabel("diverged\nor failed", rotation=0, ha="right", va="center", fontsize=8)
+    band.grid(True, axis="x", alpha=0.3)
+    if lost:
+        _legend(band, fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    else:
+        band.text(0.5, 0.5, "none", transform=band.transAxes, ha="center", va="center", fontsize=8, color="0.4")
     ax.axhline(spec.bound, color="black", ls="--", lw=1, label=f"the {spec.bound:g} % bound")
     ax.set_yscale("log")
     _axis(ax, q, "x", levels)
-    ax.set_ylabel(f"{col} (worst axis)")
+    band.tick_params(labelbottom=False)
+    ax.set_ylabel(textwrap.fill(metric_words(spec), 38), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     _legend(ax, fontsize=8, loc="best")
-    ax.set_title(textwrap.fill(f"{spec.title} ({spec.base.scenario} base run)", 80), fontsize=9)
-    return _save(fig, path)
+    band.set_title(textwrap.fill(f"{spec.title} ({spec.base.scenario} base run)", 80), fontsize=9)
+    return _save(fig, path, tight=False)
 
 
 def cdfs(spec: Spec, rows: dict[str, np.ndarray], path: Path) -> Path:
