@@ -376,8 +376,31 @@ fn cargo() -> Command {
     if venv_python().exists() {
         c.env("PYO3_PYTHON", venv_python());
     }
+    // maturin hands PyO3 an interpreter config file of its own: a build without it reruns
+    // pyo3-ffi's build script and recompiles pyo3 and the extension, and the next maturin
+    // build recompiles them back. The same file here keeps the two builds one.
+    if let Some(config) = maturin_pyo3_config() {
+        c.env("PYO3_CONFIG_FILE", config);
+    }
     c.current_dir(root());
     c
+}
+
+/// The PyO3 config file that the set-up's maturin build wrote, when there is exactly one.
+fn maturin_pyo3_config() -> Option<PathBuf> {
+    let found: Vec<PathBuf> = std::fs::read_dir(root().join("target/maturin"))
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("pyo3-config-") && n.ends_with(".txt"))
+        })
+        .collect();
+    match found.as_slice() {
+        [one] => Some(one.clone()),
+        _ => None,
+    }
 }
 
 fn ensure_debian_packages(pkgs: &[&str], out: &Out) -> Res {
