@@ -13,38 +13,95 @@ fn median(mut v: Vec<f64>) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
+/// Why the command stopped: the user's input (exit 2: a scenario file, a name, an FMU that cannot
+/// be loaded, an --out that cannot be made), or a run that failed (exit 1).
+enum Stop {
+    Usage(String),
+    Failed(String),
+}
+
+impl From<String> for Stop {
+    fn from(e: String) -> Self {
+        Stop::Failed(e)
+    }
+}
+
+impl From<&str> for Stop {
+    fn from(e: &str) -> Self {
+        Stop::Failed(e.to_owned())
+    }
+}
+
+fn usage<T>(r: Result<T, String>) -> Result<T, Stop> {
+    r.map_err(Stop::Usage)
+}
+
 fn main() -> ExitCode {
     let cli = cli::parse_or_exit("heli-cosim", std::env::args_os());
     match real_main(cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Stop::Usage(e)) => {
             eprintln!("heli-cosim: {e}");
+            ExitCode::from(2)
+        }
+        Err(Stop::Failed(e)) => {
+            eprintln!("heli-cosim: {e}; nothing was written");
             ExitCode::FAILURE
         }
     }
 }
 
-fn real_main(cli: Cli) -> Result<(), String> {
-    let text = std::fs::read_to_string(&cli.scenario_file)
-        .map_err(|e| format!("{}: {e}", cli.scenario_file.display()))?;
+/// Writes every run's CSV into a staging folder inside `out`, and moves them into place only
+/// when all have run: a failed run leaves `out` as it was.
+fn run_into(out: &std::path::Path, pair: &Pair, specs: &[scenario::RunSpec]) -> Result<(), Stop> {
+    let made = !out.exists();
+    usage(
+        std::fs::create_dir_all(out)
+            .map_err(|e| format!("--out {}: cannot be made ({e})", out.display())),
+    )?;
+    let staging = out.join(format!(".staging-{}", std::process::id()));
+    let written = (|| -> Result<(), Stop> {
+        usage(
+            std::fs::create_dir_all(&staging)
+                .map_err(|e| format!("--out {}: cannot be written ({e})", out.display())),
+        )?;
+        for s in specs {
+            simulate(pair, s)?.write_csv(&staging.join(format!("{}.csv", s.name())))?;
+        }
+        for s in specs {
+            let name = format!("{}.csv", s.name());
+            std::fs::rename(staging.join(&name), out.join(&name))
+                .map_err(|e| format!("{}: {e}", out.join(&name).display()))?;
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&staging);
+    if written.is_err() && made {
+        let _ = std::fs::remove_dir(out);
+    }
+    written
+}
+
+fn real_main(cli: Cli) -> Result<(), Stop> {
+    let text = usage(
+        std::fs::read_to_string(&cli.scenario_file)
+            .map_err(|e| format!("--scenario-file {}: {e}", cli.scenario_file.display())),
+    )?;
+    let load = || usage(Pair::load(&cli.fmu_dir));
     match cli.cmd {
         Cmd::Run {
-            out,
-            scenarios,
-            laws,
+            ref out,
+            ref scenarios,
+            ref laws,
         } => {
-            let specs = scenario::runs(&text, scenarios.as_deref(), laws.as_deref())?;
-            let pair = Pair::load(&cli.fmu_dir)?;
-            std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-            for s in &specs {
-                let cols = simulate(&pair, s)?;
-                cols.write_csv(&out.join(format!("{}.csv", s.name())))?;
-            }
+            let specs = usage(scenario::runs(&text, scenarios.as_deref(), laws.as_deref()))?;
+            let pair = load()?;
+            run_into(out, &pair, &specs)?;
             println!("wrote {} runs to {}", specs.len(), out.display());
         }
         Cmd::Bench { reps } => {
-            let specs = scenario::runs(&text, None, None)?;
-            let pair = Pair::load(&cli.fmu_dir)?;
+            let specs = usage(scenario::runs(&text, None, None))?;
+            let pair = load()?;
             let mut native = Vec::new();
             let mut coupling = Vec::new();
             let mut direct = Vec::new();
@@ -70,7 +127,10 @@ fn real_main(cli: Cli) -> Result<(), String> {
             println!("coupling_suite_ms {:.3}", median(coupling));
             println!("floor_suite_ms {:.3}", median(direct));
         }
-        Cmd::Accuracy { reps } => accuracy(&cli, &text, reps)?,
+        Cmd::Accuracy { reps } => {
+            let pair = load()?;
+            accuracy(&pair, &text, reps)?;
+        }
         Cmd::Profile {
             steps,
             only: Workload::Floor,
@@ -88,12 +148,12 @@ fn real_main(cli: Cli) -> Result<(), String> {
             // One study run (the metrics folded as it goes, no recording) of the same S1 with
             // SRASMC, `steps` communication points: what `heli2dof_native` runs per sample.
             let spec = profiled_s1(&text, steps)?;
-            let pair = Pair::load(&cli.fmu_dir)?;
+            let pair = load()?;
             let o = heli_cosim::study::run(&pair, &spec, false);
             println!("{} {:?}", o.status.label(), o.metrics.first());
         }
         Cmd::Profile { steps, only } => {
-            let pair = Pair::load(&cli.fmu_dir)?;
+            let pair = load()?;
             let mut p = pair.plant.instantiate("profile")?;
             p.inst_setup_unbounded();
             let mut c = pair.controller.instantiate("profile")?;
@@ -145,11 +205,10 @@ fn profiled_s1(text: &str, steps: usize) -> Result<scenario::RunSpec, String> {
 
 /// Replays the voltages of the S4 SRASMC run into the plant FMU alone, for every integrator
 /// setting, against RK4 at 1/64 of the default step.
-fn accuracy(cli: &Cli, text: &str, reps: usize) -> Result<(), String> {
+fn accuracy(pair: &Pair, text: &str, reps: usize) -> Result<(), String> {
     let specs = scenario::runs(text, Some(&["S4".to_owned()]), Some(&["srasmc".to_owned()]))?;
     let spec = specs.first().ok_or("no S4 scenario")?;
-    let pair = Pair::load(&cli.fmu_dir)?;
-    let cols = simulate(&pair, spec)?;
+    let cols = simulate(pair, spec)?;
     let vp = cols.get("Vp").ok_or("no Vp")?.to_vec();
     let vy = cols.get("Vy").ok_or("no Vy")?.to_vec();
     let t = cols.get("time").ok_or("no time")?.to_vec();

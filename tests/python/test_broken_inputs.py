@@ -311,3 +311,33 @@ def test_ssp_interrupted_writes_nothing(tmp_path: Path, results: Path) -> None:
     assert p.returncode == 130, reader.text[-3000:]
     assert "Traceback" not in reader.text and "interrupted; nothing was written" in reader.text
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_native_runner_cli_refuses_broken_input_in_one_line_with_exit_2(tmp_path: Path, fmu_dir: Path) -> None:
+    """`heli-cosim run` (also `cargo xtask cosim run`): a broken FMU, an --out that cannot be
+    made, an unknown scenario or a missing scenario file is one line naming it, exit 2; a run
+    writes its CSVs only when all have run."""
+    exe = ROOT / "target" / "release" / "heli-cosim"
+    assert exe.is_file(), "the native runner stage builds it"
+    scen = ROOT / "python" / "heli2dof" / "scenarios.toml"
+
+    def cosim(d: Path, *args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([str(exe), "--fmu-dir", str(d), "--scenario-file", str(scen), "run", *args],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=120)
+
+    for how in BREAKS:
+        sub = tmp_path / how
+        sub.mkdir()
+        d = broken_fmu_dir(sub, fmu_dir, PLANT, how)
+        r = cosim(d, "--out", str(sub / "out"))
+        line = assert_one_line(r, ["heli-cosim:", str(d / PLANT)])
+        assert not (sub / "out").exists(), line
+    assert_one_line(cosim(fmu_dir, "--out", "/proc/heli2dof-out"), ["--out /proc/heli2dof-out", "cannot be made"])
+    assert_one_line(cosim(fmu_dir, "--out", str(tmp_path / "o"), "--scenarios", "S9"), ["unknown scenario S9"])
+    assert not (tmp_path / "o").exists()
+    r = subprocess.run([str(exe), "--scenario-file", str(tmp_path / "none.toml"), "run", "--out", "o"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=60)
+    assert_one_line(r, [f"--scenario-file {tmp_path / 'none.toml'}"])
+    r = cosim(fmu_dir, "--out", str(tmp_path / "ok"), "--scenarios", "S1", "--laws", "srasmc")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "ok").iterdir()) == ["S1_srasmc.csv"]
