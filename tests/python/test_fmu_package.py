@@ -81,6 +81,28 @@ def test_binary_depends_only_on_system_libraries(any_fmu: Path, tmp_path: Path) 
     assert all(SYSTEM_LIBS.match(Path(lib).name) for lib in libs), libs
 
 
+# The oldest glibc the Linux binaries load on (the README's platform table says so; xtask's
+# GLIBC_BASELINE builds for it).
+GLIBC_BASELINE = (2, 17)
+
+
+def glibc_versions(so: Path) -> set[tuple[int, ...]]:
+    """Every GLIBC_x.y symbol version the binary needs, from its dynamic symbol table."""
+    out = subprocess.run(["objdump", "-T", str(so)], capture_output=True, text=True, check=True).stdout
+    return {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", out)}
+
+
+def test_the_linux_binary_needs_nothing_newer_than_the_glibc_baseline(any_fmu: Path, tmp_path: Path) -> None:
+    """FMU vendors and the Reference-FMUs target glibc 2.17 (manylinux2014): a binary that asks
+    for a newer symbol version does not load on RHEL 8 (2.28) or Ubuntu 20.04 (2.31)."""
+    versions = glibc_versions(extract_so(any_fmu, tmp_path))
+    assert versions, "no GLIBC symbol versions: not a glibc binary?"
+    too_new = sorted(v for v in versions if v > GLIBC_BASELINE)
+    assert too_new == [], f"needs {['.'.join(map(str, v)) for v in too_new]}, newer than glibc 2.17"
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert "glibc 2.17" in readme
+
+
 def test_fmi3_archive_layout(fmu_dir: Path) -> None:
     for model in FMUS:
         with zipfile.ZipFile(fmu_dir / "fmi3" / f"{model}.fmu") as z:

@@ -23,7 +23,8 @@ const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
     about = "Build, test, run and benchmark the Heli2DOF FMUs. `scenarios`, `study`, `tune`, `cosim`, `test`, \
              `bench` and `setup` first install what they need (idempotently): a Python virtual \
              environment .venv with the pinned python/requirements.txt, the heli2dof package and the \
-             heli2dof_native extension (built from native-py/ with maturin), and the Debian \
+             heli2dof_native extension (built from native-py/ with maturin), the Linux build tools \
+             zig and cargo-zigbuild (python/requirements-build.txt, into target/build-tools), and the Debian \
              packages of the Windows build (rustc, cargo, libstd-rust-dev-windows, \
              gcc-mingw-w64-x86-64, wine64); `test`, `bench` and `setup` also the Debian packages \
              libclang-dev, valgrind and gcc.",
@@ -42,8 +43,8 @@ enum Cmd {
     /// if missing), .venv with the pinned Python requirements and the heli2dof package
     /// (editable), and the heli2dof_native extension built from our crates with maturin
     Setup,
-    /// Build both FMUs (release) for Linux and Windows and package them deterministically into
-    /// target/fmu/ (FMI 2.0) and target/fmu/fmi3/ (FMI 3.0)
+    /// Build both FMUs (release) for Linux (linked by zig against glibc 2.17) and Windows and
+    /// package them deterministically into target/fmu/ (FMI 2.0) and target/fmu/fmi3/ (FMI 3.0)
     Fmus {
         /// The platforms to build (default: Linux, and Windows where Debian's Rust 1.63 and
         /// mingw-w64 are installed)
@@ -830,9 +831,74 @@ fn fmus_for(platforms: &[Platform]) -> Res {
     package_fmus(platforms)
 }
 
+/// The oldest glibc the shipped Linux binaries load on: their symbol versions are at most this
+/// one's (tested on every packaged binary, `tests/python/test_fmu_package.py`).
+const GLIBC_BASELINE: &str = "2.17";
+/// The Linux target the FMUs are built for, glibc version included (cargo-zigbuild's syntax),
+/// and the folder cargo writes it to.
+const LINUX_TARGET: &str = "x86_64-unknown-linux-gnu";
+
+fn build_tools() -> PathBuf {
+    root().join("target/build-tools")
+}
+
+/// zig and cargo-zigbuild from `python/requirements-build.txt`, installed with the venv's pip
+/// into target/build-tools (a folder of their own, so that this never races the set-up's pip
+/// in .venv, which runs beside the FMU build in `cargo xtask test`), unless the stamp says these
+/// exact pins are there.
+fn ensure_build_tools() -> Res {
+    let req = root().join("python/requirements-build.txt");
+    let want = format!(
+        "{:x}",
+        Sha256::digest(std::fs::read(&req).map_err(|e| format!("{}: {e}", req.display()))?)
+    );
+    let stamp = build_tools().join(".requirements-build.sha256");
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) {
+        return Ok(());
+    }
+    create_venv()?;
+    eprintln!(
+        "xtask: installing the Linux build tools (python/requirements-build.txt: zig and \
+         cargo-zigbuild, about 100 MB) into target/build-tools"
+    );
+    let _ = std::fs::remove_dir_all(build_tools());
+    run(Command::new(venv_python())
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--target",
+        ])
+        .arg(build_tools())
+        .arg("-r")
+        .arg(&req))?;
+    std::fs::write(&stamp, want).map_err(|e| format!("{}: {e}", stamp.display()))?;
+    Ok(())
+}
+
+/// The Linux binaries, linked by zig against glibc GLIBC_BASELINE's symbols; into
+/// target/x86_64-unknown-linux-gnu/release.
 fn build_linux_fmus() -> Res {
+    ensure_build_tools()?;
+    let tools = build_tools();
+    let path = std::env::join_paths(
+        [tools.join("bin"), tools.join("ziglang")]
+            .into_iter()
+            .chain(std::env::split_paths(
+                &std::env::var_os("PATH").unwrap_or_default(),
+            )),
+    )
+    .map_err(|e| e.to_string())?;
     let mut c = cargo();
-    c.args(["build", "--release"]);
+    c.env("PATH", path).env("PYTHONPATH", &tools).args([
+        "zigbuild",
+        "--release",
+        "--target",
+        &format!("{LINUX_TARGET}.{GLIBC_BASELINE}"),
+    ]);
     for (krate, _) in FMUS {
         c.args(["-p", krate]);
     }
@@ -846,7 +912,7 @@ fn package_fmus(platforms: &[Platform]) -> Res {
         match p {
             Platform::Linux => {
                 build_linux_fmus()?;
-                built.push((*p, root().join("target/release")));
+                built.push((*p, root().join("target").join(LINUX_TARGET).join("release")));
             }
             Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS)?)),
         }
