@@ -198,7 +198,7 @@ def check_job_fmus(args: argparse.Namespace) -> None:
     from .validate import UsageError, check_fmu
 
     if not args.fmu_dir.is_dir():
-        raise UsageError(f"--fmu-dir {args.fmu_dir}: no such folder (build the FMUs with `cargo xtask fmus`)")
+        raise UsageError(f"--fmu-dir {args.fmu_dir}: not found, no such folder (build the FMUs with `cargo xtask fmus`)")
     need = list(FMI2_FMUS) + (list(FMI3_FMUS) if args.fmi == 3 or fmi3_present(args.fmu_dir) else [])
     for name in need:
         if not (args.fmu_dir / name).exists():

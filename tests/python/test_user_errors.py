@@ -56,6 +56,14 @@ CASES: list[tuple[list[str], list[str]]] = [
 ]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def xtask_built() -> None:
+    """xtask built before these tests call it: a stale xtask is rebuilt first, and the
+    launcher says so (a line or two before the command's own one line, by design)."""
+    r = subprocess.run(["cargo", "xtask", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
 def run(args: list[str], cwd: Path, *cmd: str) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
     env["HELI2DOF_FMU_DIR"] = str(ROOT / "target" / "fmu")
