@@ -41,15 +41,19 @@ def without_model_description(real: bytes) -> bytes:
 
 def damaged(real: bytes) -> bytes:
     """A zip whose directory is intact but whose data is not: the CRC check finds it."""
+    return damaged_member(real, "modelDescription.xml")
+
+
+def damaged_member(real: bytes, member: str) -> bytes:
+    """The archive stored uncompressed, one byte of `member`'s data flipped."""
     buf = io.BytesIO()
     with zipfile.ZipFile(io.BytesIO(real)) as src, zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as dst:
         for n in src.namelist():
             dst.writestr(n, src.read(n))
     data = bytearray(buf.getvalue())
     with zipfile.ZipFile(io.BytesIO(bytes(data))) as z:
-        info = z.getinfo("modelDescription.xml")
-    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
-    data[start + 100] ^= 0xFF
+        info = z.getinfo(member)
+    data[info.header_offset + 30 + len(info.filename.encode()) + len(info.extra) + 10] ^= 0xFF
     return bytes(data)
 
 
@@ -147,18 +151,6 @@ def test_a_broken_ssp_is_one_line_naming_it(tmp_path: Path, results: Path, how: 
     r = run(["ssp", str(ssp), "--out", str(out)], tmp_path)
     assert_one_line(r, ["heli2dof ssp:", str(ssp), *words])
     assert not out.exists() and list(tmp_path.iterdir()) == [ssp]
-
-
-def damaged_member(real: bytes, member: str) -> bytes:
-    buf = io.BytesIO()
-    with zipfile.ZipFile(io.BytesIO(real)) as src, zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as dst:
-        for n in src.namelist():
-            dst.writestr(n, src.read(n))
-    data = bytearray(buf.getvalue())
-    with zipfile.ZipFile(io.BytesIO(bytes(data))) as z:
-        info = z.getinfo(member)
-    data[info.header_offset + 30 + len(info.filename.encode()) + len(info.extra) + 10] ^= 0xFF
-    return bytes(data)
 
 
 def test_an_ssp_holding_a_truncated_fmu_names_the_fmu(tmp_path: Path, results: Path) -> None:
