@@ -234,3 +234,44 @@ def test_sampled_figures_with_a_five_parameter_quantity(tmp_path: Path, fmu_dir:
         # Below the panel, not over the curves.
         cdf.canvas.draw()
         assert leg.get_window_extent().y1 <= ax.get_window_extent().y0 + 1
+
+
+def test_the_paper_layout_holds_every_bounded_run_and_marks_only_a_diverging_one(tmp_path: Path, kept_figures: list[Any]) -> None:
+    """fig_rig_S1.png clipped a bounded run's 0.56-rad overshoot at 0.48 rad: the output axes now
+    hold every bounded run whole, and only a run that diverges (the metrics' rule: not finite,
+    or an angle beyond 10 rad) leaves them, marked where it does."""
+    import numpy as np
+
+    from heli2dof.config import RunSpec
+    from heli2dof.cosim import RunResult
+    from heli2dof.figures import scenario_figure
+
+    t = np.linspace(0.0, 10.0, 1001)
+    tau = np.clip(t, 0.0, 1.0)
+    move = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+
+    def result(law: str, theta: np.ndarray, psi: np.ndarray) -> RunResult:
+        spec = RunSpec("S1", "laboratory_rig", law, "S1", 0.01, 10.0)
+        cols = {"time": t, "theta": theta, "psi": psi, "theta_d": 0.3 * move, "psi_d": 0.5 * move,
+                "Vp": np.sin(t), "Vy": np.cos(t)}
+        return RunResult(spec, cols, {}, [])
+
+    overshoot = 0.3 * move + 0.26 * np.exp(-((t - 3.4) ** 2) / 0.2)  # peaks at 0.56 rad
+    diverging = np.where(t < 5.0, 0.5 * move, 0.5 + 40.0 * (t - 5.0) ** 2)  # off the axes at 5.1 s, past 10 rad at 5.5 s
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scenario_figure({"srasmc": result("srasmc", overshoot, 0.5 * move),
+                         "smc": result("smc", 0.3 * move, 0.5 * move)}, "bounded", tmp_path / "a.png")
+        scenario_figure({"srasmc": result("srasmc", overshoot, diverging)}, "diverging", tmp_path / "b.png")
+    assert [str(w.message) for w in caught] == []
+    bounded, div = [f for f in kept_figures if f is not None][:2]
+    pitch = bounded.axes[0]
+    lo, hi = pitch.get_ylim()
+    assert hi >= float(np.max(overshoot)) and lo <= 0.0, (lo, hi)
+    assert not any("leaves the axes" in t.get_text() for t in pitch.get_legend().get_texts())
+    yaw = div.axes[2]
+    assert any("leaves the axes at 5.0" in t.get_text() or "leaves the axes at 5.1" in t.get_text()
+               for t in yaw.get_legend().get_texts())
+    assert yaw.get_ylim()[1] < 2.0, "a diverging run does not stretch the axes"
+    for fig in (bounded, div):
+        assert texts_outside(fig) == []
