@@ -63,37 +63,51 @@ def _units(mds: dict[str, Any], used: set[str]) -> str:
     return "\n    ".join(defs[k] for k in sorted(defs))
 
 
-def ssd(mds: dict[str, Any], step: float, stop: float) -> str:
-    ext = system_inputs(mds)
+def ssd(mds: dict[str, Any], step: float, stop: float, component_sets: dict[str, dict[str, Any]] | None = None) -> str:
+    """The SSD. Without `component_sets`: HeliClosedLoop.ssp's, every component input fed (the
+    unused ones from inputs of the system), one set bound on the system. With them (set name ->
+    "component.variable" -> value): HeliClosedLoop_ecos.ssp's, for Ecos, whose reader requires a
+    startElement on every connection and takes parameter sets from the components' bindings,
+    by name: only the connected connectors are declared (no system inputs, nothing unconnected
+    for fmpy to mis-wire), and each component binds every set inline."""
+    ecos = component_sets is not None
+    ext = [] if ecos else system_inputs(mds)
+    wired = {(a, b) for a, b, _, _ in FEEDBACK} | {(c, d) for _, _, c, d in FEEDBACK}
     used: set[str] = set()
     comps = []
     for comp, fmu_id in COMPONENTS:
         conns = []
         for v in mds[comp].modelVariables:
-            if v.causality in ("input", "output"):
+            if v.causality in ("input", "output") and (not ecos or (comp, v.name) in wired):
                 u = _unit(v)
                 if u:
                     used.add(u)
                 conns.append(_connector(v.name, v.causality, u))
+        bindings = _component_bindings(comp, mds, component_sets) if component_sets is not None else ""
         comps.append(f"""      <ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" source="resources/{fmu_id}.fmu">
         <ssd:Connectors>
           {chr(10).join('          ' + c for c in conns).lstrip()}
-        </ssd:Connectors>
+        </ssd:Connectors>{bindings}
       </ssd:Component>""")
     sys_conns = "\n      ".join(_connector(n, "input", u) for _, n, u in ext)
     links = [f'<ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>'
              for a, b, c, d in FEEDBACK]
     links += [f'<ssd:Connection startConnector="{n}" endElement="{c}" endConnector="{n}"/>' for c, n, _ in ext]
-    units = _units(mds, used)
-    return f"""<?xml version="1.0" encoding="UTF-8"?>
-<ssd:SystemStructureDescription {NS} version="1.0" name="HeliClosedLoop">
-  <ssd:System name="HeliClosedLoop" description="2-DOF helicopter plant (eq. 1) under SRASMC (eq. 11) or SMC (eq. 4); parameter sets S1..S4 (SRASMC) and S1_smc..S4_smc in resources/">
+    system_parts = "" if ecos else f"""
     <ssd:Connectors>
       {sys_conns}
     </ssd:Connectors>
     <ssd:ParameterBindings>
       <ssd:ParameterBinding source="resources/S1.ssv"/>
-    </ssd:ParameterBindings>
+    </ssd:ParameterBindings>"""
+    what = (f"for Ecos: parameter sets {', '.join(sorted(component_sets or {}))} bound on each component, by name "
+            "(ecos simulate --parameterSet); the sets that choose an FMI 2.0 Enumeration (the SMC law, the rig's rate "
+            "filter) are left out, since Ecos 0.7.2 cannot set one" if ecos else
+            "parameter sets S1..S4 (SRASMC) and S1_smc..S4_smc in resources/")
+    units = _units(mds, used)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {NS} version="1.0" name="HeliClosedLoop">
+  <ssd:System name="HeliClosedLoop" description="2-DOF helicopter plant (eq. 1) under SRASMC (eq. 11) or SMC (eq. 4); {what}">{system_parts}
     <ssd:Elements>
 {chr(10).join(comps)}
     </ssd:Elements>
@@ -137,11 +151,35 @@ def _ssv_value(v: Any, value: Any) -> str:
     return f'<ssv:Integer value="{int(value)}"/>'
 
 
+def _parameters(mds: dict[str, Any], values: dict[str, Any], component: str | None = None) -> list[str]:
+    """`<ssv:Parameter>`s of `values` ("component.variable" -> value); with `component`, only
+    that component's, named as the component sees them."""
+    variables = {f"{c}.{v.name}": v for c, md in mds.items() for v in md.modelVariables}
+    out = []
+    for k, v in values.items():
+        comp, _, name = k.partition(".")
+        if component is None or comp == component:
+            out.append(f"<ssv:Parameter name={quoteattr(k if component is None else name)}>{_ssv_value(variables[k], v)}</ssv:Parameter>")
+    return out
+
+
+def _component_bindings(comp: str, mds: dict[str, Any], sets: dict[str, dict[str, Any]]) -> str:
+    body = "".join(f"""
+          <ssd:ParameterBinding>
+            <ssd:ParameterValues>
+              <ssv:ParameterSet version="1.0" name={quoteattr(name)}>
+                <ssv:Parameters>
+                  {(chr(10) + '                  ').join(_parameters(mds, values, comp))}
+                </ssv:Parameters>
+              </ssv:ParameterSet>
+            </ssd:ParameterValues>
+          </ssd:ParameterBinding>""" for name, values in sorted(sets.items()))
+    return f"\n        <ssd:ParameterBindings>{body}\n        </ssd:ParameterBindings>"
+
+
 def parameter_set(name: str, mds: dict[str, Any], values: dict[str, Any]) -> str:
     """`values` maps "component.variable" to a value."""
-    variables = {f"{c}.{v.name}": v for c, md in mds.items() for v in md.modelVariables}
-    params = "\n    ".join(f"<ssv:Parameter name={quoteattr(k)}>{_ssv_value(variables[k], v)}</ssv:Parameter>"
-                           for k, v in values.items())
+    params = "\n    ".join(_parameters(mds, values))
     return (f'<?xml version="1.0" encoding="UTF-8"?>\n<ssv:ParameterSet {NS} version="1.0" name={quoteattr(name)}>\n'
             f"  <ssv:Parameters>\n    {params}\n  </ssv:Parameters>\n</ssv:ParameterSet>\n")
 
@@ -178,10 +216,42 @@ def values_of(spec: Any, plant_md: Any) -> dict[str, Any]:
     return values
 
 
-def build(fmu_dir: Path, out: Path, sets: dict[str, Any]) -> None:
+def ecos_sets(mds: dict[str, Any], values: dict[str, dict[str, Any]]) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """The sets Ecos can run as they are meant, and the names of those it cannot. Ecos 0.7.2 has
+    no FMI 2.0 Enumeration variables: it says "No variable named 'law' of type int" and runs on
+    with the FMU's start value, so a set that chooses the SMC law or the rig's rate filter would
+    silently run something else. Those sets are left out; in the others, the Enumeration values
+    are the start values, and are not bound (Ecos would only warn)."""
+    enums = {f"{c}.{v.name}": v for c, md in mds.items() for v in md.modelVariables if v.type == "Enumeration"}
+
+    def start(k: str) -> int:
+        v = enums[k]
+        return int(v.start) if str(v.start).lstrip("-").isdigit() else {
+            i.name: int(i.value) for i in v.declaredType.items}[str(v.start)]
+
+    def code(k: str, x: Any) -> int:
+        return {i.name: int(i.value) for i in enums[k].declaredType.items}[x] if isinstance(x, str) else int(x)
+
+    kept, left = {}, []
+    for name, vals in values.items():
+        if any(k in enums and code(k, x) != start(k) for k, x in vals.items()):
+            left.append(name)
+        else:
+            kept[name] = {k: x for k, x in vals.items() if k not in enums}
+    return kept, sorted(left)
+
+
+def build(fmu_dir: Path, out: Path, sets: dict[str, Any], ecos: bool = False) -> list[str]:
+    """HeliClosedLoop.ssp, or with `ecos` HeliClosedLoop_ecos.ssp (the same FMUs, the sets Ecos
+    can run bound on the components instead of in .ssv files; see `ssd` and `ecos_sets`).
+    Returns the names of the sets left out."""
     mds = {comp: read_model_description(str(fmu_dir / f"{fid}.fmu"), validate=False) for comp, fid in COMPONENTS}
-    text = ssd(mds, sets["step"], sets["stop"])
-    bodies = {name: parameter_set(name, mds, values_of(spec, mds["plant"])) for name, spec in sets["specs"].items()}
+    values = {name: values_of(spec, mds["plant"]) for name, spec in sets["specs"].items()}
+    left: list[str] = []
+    if ecos:
+        values, left = ecos_sets(mds, values)
+    text = ssd(mds, sets["step"], sets["stop"], values if ecos else None)
+    bodies = {} if ecos else {name: parameter_set(name, mds, v) for name, v in values.items()}
     tmp = out.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr(zipfile.ZipInfo("SystemStructure.ssd", ZIP_TIME), text)
@@ -190,3 +260,4 @@ def build(fmu_dir: Path, out: Path, sets: dict[str, Any]) -> None:
         for name, body in sorted(bodies.items()):
             z.writestr(zipfile.ZipInfo(f"resources/{name}.ssv", ZIP_TIME), body)
     tmp.replace(out)
+    return left

@@ -32,7 +32,7 @@ from .fmu import FmuError, Slave
 from .output import write_csv
 from .validate import UsageError, check_archive, check_fmu, check_run, check_writable_file, nearest
 
-COUPLINGS = ("ordered", "jacobi")
+COUPLINGS = ("ordered", "jacobi", "simultaneous")
 
 
 @dataclass
@@ -106,12 +106,19 @@ def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | 
     params: dict[str, Any] = {}
     if parameter_set is not None:
         with zipfile.ZipFile(ssp) as z:
-            sets = sorted(n[len("resources/"):-len(".ssv")] for n in z.namelist() if n.startswith("resources/") and n.endswith(".ssv"))
+            files = sorted(n[len("resources/"):-len(".ssv")] for n in z.namelist() if n.startswith("resources/") and n.endswith(".ssv"))
+        bound = {(c.name, ps.name): ps for c in find_components(system) for b in c.parameterBindings
+                 for ps in b.parameterValues if ps.name}
+        sets = sorted(set(files) | {name for _, name in bound})
         if parameter_set not in sets:
             raise UsageError(f"--parameter-set {parameter_set!r}: not in {ssp.name}{nearest(parameter_set, sets)}; "
                              f"available: {', '.join(sets)}")
-        for p in read_ssv(str(ssp), resource=f"resources/{parameter_set}.ssv").parameters:
-            params[p.name] = _typed(p.type, p.value)
+        if parameter_set in files:
+            for p in read_ssv(str(ssp), resource=f"resources/{parameter_set}.ssv").parameters:
+                params[p.name] = _typed(p.type, p.value)
+        for (comp, name), ps in bound.items():
+            if name == parameter_set:
+                params.update({f"{comp}.{p.name}": _typed(p.type, p.value) for p in ps.parameters})
     unzipped = extract(str(ssp))
     nodes: dict[str, Node] = {}
     try:
@@ -134,7 +141,7 @@ def run(ssp: Path, parameter_set: str | None, stop: float | None, step: float | 
         for n in nodes.values():
             n.slave.instantiate()
             # fmpy's master declares no stop time (and may step past it); ours does.
-            n.slave.setup(0.0, stop if coupling == "ordered" else None)
+            n.slave.setup(0.0, None if coupling == "jacobi" else stop)
             n.slave.enter_init()
             own = {k.split(".", 1)[1]: v for k, v in params.items() if k.split(".", 1)[0] == n.name}
             n.slave.set(own)
@@ -176,6 +183,28 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
                 for n in order:
                     nodes[n].slave.do_step(float(t[k]), float(t[k + 1] - t[k]))
         times = t
+    elif coupling == "simultaneous":
+        def exchange() -> None:
+            for n in order:
+                for o, x in zip(nodes[n].outputs, nodes[n].slave.get_real(vrs[n][1])):
+                    value[(n, o)] = x
+            for n in order:
+                nodes[n].slave.set_real(vrs[n][0], inputs_of(n))
+
+        def sample(k: int) -> None:
+            # A row holds the outputs as they are after the exchange: an output that depends on
+            # an input (the controller's voltages) already answers the new input, as Ecos records it.
+            rows[k] = [v for n in order for v in inputs_of(n) + list(nodes[n].slave.get_real(vrs[n][1]))]
+
+        exchange()
+        sample(0)
+        for k in range(len(t) - 1):
+            for n in order:
+                nodes[n].slave.time = float(t[k])
+                nodes[n].slave.do_step(float(t[k]), float(t[k + 1] - t[k]))
+            exchange()
+            sample(k + 1)
+        times = t
     else:
         # fmpy's loop, to the letter: time accumulated step by step while below the stop time
         # (so the last step may end past it), each row labelled with the time before its step.
@@ -212,7 +241,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
     p.add_argument("--parameter-set", help="name of a resources/<name>.ssv in the SSP (e.g. S4, S4_smc); default: none")
     p.add_argument("--stop-time", type=number, help="stop time [s] (default: the SSP's DefaultExperiment)")
     p.add_argument("--step", type=number, help="communication step [s] (default 1e-3)")
-    p.add_argument("--coupling", choices=COUPLINGS, default="ordered", help="ordered (default) or jacobi")
+    p.add_argument("--coupling", choices=COUPLINGS, default="ordered", help="ordered (default; OMSimulator's), jacobi (fmpy's) or simultaneous (Ecos's)")
     p.add_argument("--out", type=Path, required=True, help="CSV file to write")
     args = p.parse_args(glue_values(list(sys.argv[1:] if argv is None else argv)))
     from .signals import INTERRUPTED, terminate_as_interrupt

@@ -170,6 +170,8 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
                    "rig_thresholds": [asdict(t) for t in found],
                    "rig_leave_one_out": [asdict(r) for r in left_out]}, f, indent=1)
     stage("SSP package")
-    ssp.build(fmu_dir, st.path("HeliClosedLoop.ssp"), ssp.scenario_sets(data))
+    sets = ssp.scenario_sets(data)
+    ssp.build(fmu_dir, st.path("HeliClosedLoop.ssp"), sets)
+    ssp.build(fmu_dir, st.path("HeliClosedLoop_ecos.ssp"), sets, ecos=True)
     stage("cross-check set (defaults, 1 s)")
     crosscheck.write(st, fmu_dir)

@@ -14,7 +14,7 @@ mod cosim_cli;
 mod msrv;
 
 /// What xtask installs, said once here and printed by `cargo xtask setup --help` and the README.
-const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
+const DEBIAN_FOR_TESTS: [&str; 4] = ["libclang-dev", "valgrind", "gcc", "libtbb12"];
 
 #[derive(Parser)]
 #[command(
@@ -27,7 +27,7 @@ const DEBIAN_FOR_TESTS: [&str; 3] = ["libclang-dev", "valgrind", "gcc"];
              zig and cargo-zigbuild (python/requirements-build.txt, into target/build-tools), and the Debian \
              packages of the Windows build (rustc, cargo, libstd-rust-dev-windows, \
              gcc-mingw-w64-x86-64, wine64); `test`, `bench` and `setup` also the Debian packages \
-             libclang-dev, valgrind and gcc.",
+             libclang-dev, valgrind, gcc and libtbb12.",
     disable_help_subcommand = true,
     arg_required_else_help = true
 )]
@@ -38,7 +38,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Install everything: Debian packages libclang-dev, valgrind, gcc, and for the Windows
+    /// Install everything: Debian packages libclang-dev, valgrind, gcc, libtbb12 (Ecos), and for the Windows
     /// binaries rustc, cargo, libstd-rust-dev-windows, gcc-mingw-w64-x86-64, wine64 (apt-get, only
     /// if missing), .venv with the pinned Python requirements and the heli2dof package
     /// (editable), and the heli2dof_native extension built from our crates with maturin
