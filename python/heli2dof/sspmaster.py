@@ -10,7 +10,15 @@ the one connection that ends at it, system inputs held at 0). Two couplings:
   results equal the scenario CSVs bit for bit.
 - `jacobi`: every FMU is stepped with the values its inputs had after the previous step, all
   connectors starting at 0, rows recorded after the step (fmpy's `simulate_ssp`, reproduced to
-  explain its results: the plant sees each measurement one step late)."""
+  explain its results: the plant sees each measurement one step late).
+- `simultaneous`: after initialisation and after every step, every output is read first and
+  every input set after (no FMU sees another's new output within one exchange), rows recorded
+  after each exchange, from t = 0: the Ecos engine's fixed-step master (measured: its CSV equals
+  ours to its 6 decimals). With the controller's direct feedthrough, two steps lie between a
+  measurement and the voltage it causes.
+
+Parameter sets are taken by name from the SSP's `resources/<name>.ssv`, or from the sets bound
+on its components (HeliClosedLoop_ecos.ssp), the way Ecos takes them."""
 
 from __future__ import annotations
 
