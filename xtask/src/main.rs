@@ -96,6 +96,18 @@ enum Cmd {
         )]
         args: Vec<String>,
     },
+    /// Build the FMUs and write the release archive target/dist/heli2dof-fmus-VERSION.zip: both
+    /// FMUs in both standards, the two SSPs, the cross-check set, the docs, SHA256SUMS and
+    /// MANIFEST.json (the arguments are those of `python -m heli2dof.dist`: --out DIR)
+    #[command(disable_help_flag = true)]
+    Dist {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
     /// The native co-simulation runner heli-cosim (run / bench / profile / accuracy;
     /// `cargo xtask cosim --help` lists them)
     #[command(disable_help_flag = true)]
@@ -1140,6 +1152,20 @@ fn scenarios(args: &[String]) -> Res {
     Ok(())
 }
 
+/// The release archive, after the set-up and a build of the FMUs for every platform (a Linux-only
+/// build is refused by the archive's check of the platforms: a lab hands it to Windows users).
+fn dist(args: &[String]) -> Res {
+    let mut st = Stages::new();
+    st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
+    st.run("build and package the FMUs", fmus)?;
+    st.run("the release archive", || {
+        let mut c = python(&["-m", "heli2dof.dist"]);
+        c.args(args);
+        child_exit(&mut c)
+    })?;
+    Ok(())
+}
+
 /// `heli2dof study` or `heli2dof tune` (`command`) after the set-up and the FMUs: both run the
 /// native engine on Dask.
 fn dask_job(command: &str, args: &[String]) -> Res {
@@ -1477,6 +1503,7 @@ fn main() -> ExitCode {
         }
         Cmd::Test { pytest } => test(&pytest),
         Cmd::Scenarios { args } => scenarios(&args),
+        Cmd::Dist { args } => dist(&args),
         Cmd::Study { args } => dask_job("study", &args),
         Cmd::Tune { args } => dask_job("tune", &args),
         Cmd::Cosim { args } => cosim(&args),
