@@ -1127,9 +1127,16 @@ fn child_exit(cmd: &mut Command) -> Res {
     }
 }
 
-fn scenarios(args: &[String]) -> Res {
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        // Help needs neither the build nor fmpy: the CLI module imports its work lazily.
+fn asks_help(args: &[String]) -> bool {
+    args.iter().any(|a| a == "--help" || a == "-h")
+}
+
+/// A `heli2dof` command (`module`, the `python -m` arguments) after the set-up and a build of the
+/// FMUs, announced as stage `stage`; with `help_now`, the command alone, at once: its help (and a
+/// missing argument's error) need neither the build nor the environment, as its CLI imports its
+/// work lazily.
+fn python_job(stage: &str, module: &[&str], args: &[String], help_now: bool) -> Res {
+    if help_now {
         let py = if venv_python().exists() {
             venv_python()
         } else {
@@ -1137,60 +1144,45 @@ fn scenarios(args: &[String]) -> Res {
         };
         let mut c = Command::new(py);
         c.env("PYTHONPATH", root().join("python"))
-            .args(["-m", "heli2dof.scenarios"])
+            .arg("-m")
+            .args(module)
             .args(args);
         return child_exit(&mut c);
     }
     let mut st = Stages::new();
     st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
     st.run("build and package the FMUs", fmus)?;
-    st.run("scenarios", || {
-        let mut c = python(&["-m", "heli2dof.scenarios"]);
-        c.args(args);
+    st.run(stage, || {
+        let mut c = python(&["-m"]);
+        c.args(module).args(args);
         child_exit(&mut c)
     })?;
     Ok(())
+}
+
+fn scenarios(args: &[String]) -> Res {
+    python_job("scenarios", &["heli2dof.scenarios"], args, asks_help(args))
 }
 
 /// The release archive, after the set-up and a build of the FMUs for every platform (a Linux-only
 /// build is refused by the archive's check of the platforms: a lab hands it to Windows users).
 fn dist(args: &[String]) -> Res {
-    let mut st = Stages::new();
-    st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
-    st.run("build and package the FMUs", fmus)?;
-    st.run("the release archive", || {
-        let mut c = python(&["-m", "heli2dof.dist"]);
-        c.args(args);
-        child_exit(&mut c)
-    })?;
-    Ok(())
+    python_job(
+        "the release archive",
+        &["heli2dof.dist"],
+        args,
+        asks_help(args),
+    )
 }
 
-/// `heli2dof study` or `heli2dof tune` (`command`) after the set-up and the FMUs: both run the
-/// native engine on Dask.
+/// `heli2dof study` or `heli2dof tune` (`command`): both run the native engine on Dask.
 fn dask_job(command: &str, args: &[String]) -> Res {
-    if args.is_empty() || args.iter().any(|a| a == "--help" || a == "-h") {
-        // Help (and the missing-spec error) need neither the build nor Dask.
-        let py = if venv_python().exists() {
-            venv_python()
-        } else {
-            PathBuf::from("python3")
-        };
-        let mut c = Command::new(py);
-        c.env("PYTHONPATH", root().join("python"))
-            .args(["-m", "heli2dof", command])
-            .args(args);
-        return child_exit(&mut c);
-    }
-    let mut st = Stages::new();
-    st.run("set-up (.venv, heli2dof_native)", || setup(false))?;
-    st.run("build and package the FMUs", fmus)?;
-    st.run(command, || {
-        let mut c = python(&["-m", "heli2dof", command]);
-        c.args(args);
-        child_exit(&mut c)
-    })?;
-    Ok(())
+    python_job(
+        command,
+        &["heli2dof", command],
+        args,
+        args.is_empty() || asks_help(args),
+    )
 }
 
 fn cosim(args: &[String]) -> Res {
