@@ -51,8 +51,13 @@ def glibc_needed(so: bytes) -> tuple[int, ...]:
     return max(found) if found else ()
 
 
-# The platforms every FMU of the archive carries, per standard: a lab hands it to Windows users.
-REQUIRED = {"fmi2": {"linux64", "win64"}, "fmi3": {"x86_64-linux", "x86_64-windows"}}
+# The platforms every FMU of the archive carries, per standard: a lab hands it to Windows and
+# ARM64 users (FMI 2.0 has no platform name for ARM64).
+REQUIRED = {"fmi2": {"linux64", "win64"}, "fmi3": {"x86_64-linux", "x86_64-windows", "aarch64-linux"}}
+WHY = {"win64": "the Windows build needs Debian's Rust 1.63 and mingw-w64",
+       "x86_64-windows": "the Windows build needs Debian's Rust 1.63 and mingw-w64",
+       "aarch64-linux": "the ARM64 build needs Debian's libstd-rust-dev:arm64",
+       "linux64": "the Linux build failed", "x86_64-linux": "the Linux build failed"}
 
 
 def fmu_entry(path: Path, standard: str) -> dict[str, object]:
@@ -62,8 +67,9 @@ def fmu_entry(path: Path, standard: str) -> dict[str, object]:
         platforms = sorted({n.split("/")[1] for n in bins})
     missing = sorted(REQUIRED[standard] - set(platforms))
     if missing:
-        raise UsageError(f"{path}: no binaries/{', binaries/'.join(missing)} (the Windows build needs Debian's "
-                         "Rust 1.63 and mingw-w64, which `cargo xtask fmus` installs); an archive for others carries both")
+        why = "; ".join(sorted({WHY[m] for m in missing}))
+        raise UsageError(f"{path}: no binaries/{', binaries/'.join(missing)} ({why}; `cargo xtask setup` installs "
+                         "it); an archive for others carries every platform")
     with zipfile.ZipFile(path) as z:
         glibc = [glibc_needed(z.read(n)) for n in bins if n.endswith(".so")]
     worst = max(glibc) if glibc else ()

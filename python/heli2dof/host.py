@@ -1,10 +1,13 @@
-"""Our C host (`fmuhost.c`), compiled for Linux with gcc and for Windows with mingw-w64 and run
-under wine, driving the binaries inside the packaged FMUs with one script of FMI calls.
+"""Our C host (`fmuhost.c`), compiled for Linux with gcc, for Windows with mingw-w64 (run under
+wine) and for ARM64 Linux with Debian's aarch64 cross gcc (run under qemu-user), driving the
+binaries inside the packaged FMUs with one script of FMI calls.
 
-The two transcripts of one script are compared line by line: statuses, log messages and values
+The transcripts of one script are compared line by line: statuses, log messages and values
 (reals as the bits of the double, so no C library's number formatting takes part). This is how
-the Windows DLLs are tested here, and how the win64 cross-check set is recorded. It is wine, not
-a real Windows: the DLLs run in wine's implementation of the Windows API and msvcrt.
+the Windows DLLs and the ARM64 binaries are tested here, and how the win64 cross-check set is
+recorded. It is wine, not a real Windows: the DLLs run in wine's implementation of the Windows
+API and msvcrt; and qemu-user, not an ARM64 machine: the binaries' instructions are emulated (the
+floating point to IEEE 754, as the hardware does it), the system calls are the host kernel's.
 """
 
 from __future__ import annotations
@@ -26,8 +29,18 @@ SOURCE = Path(__file__).with_name("fmuhost.c")
 WINE = Path("/usr/lib/wine/wine64")
 WINESERVER = Path("/usr/lib/wine/wineserver")
 MINGW = "x86_64-w64-mingw32-gcc"
-# Where the binary of each platform sits in an FMU: FMI 2.0 and FMI 3.0 names, suffix.
-PLATFORMS = {"linux": ("linux64", "x86_64-linux", ".so"), "windows": ("win64", "x86_64-windows", ".dll")}
+AARCH64_GCC = "aarch64-linux-gnu-gcc"
+QEMU_AARCH64 = "qemu-aarch64"
+# The arm64 C library qemu-user loads the ARM64 host and the FMU's binary against
+# (Debian's libc6-arm64-cross, which gcc-aarch64-linux-gnu brings).
+AARCH64_SYSROOT = Path("/usr/aarch64-linux-gnu")
+# Where the binary of each platform sits in an FMU: FMI 2.0 and FMI 3.0 names (FMI 2.0 has
+# none for ARM64), suffix.
+PLATFORMS: dict[str, tuple[str | None, str, str]] = {
+    "linux": ("linux64", "x86_64-linux", ".so"),
+    "windows": ("win64", "x86_64-windows", ".dll"),
+    "arm64": (None, "aarch64-linux", ".so"),
+}
 
 
 class HostError(RuntimeError):
@@ -56,15 +69,17 @@ def windows_path(p: Path) -> str:
 
 
 def build(out_dir: Path) -> dict[str, Path]:
-    """Compile the host for both platforms into `out_dir` (skipped when the source is the same),
+    """Compile the host for every platform into `out_dir` (skipped when the source is the same),
     against the standard's own headers as fmpy ships them."""
     include = Path(fmpy.__file__).parent / "c-code"
     tag = hashlib.sha256(SOURCE.read_bytes()).hexdigest()[:16]
     out_dir.mkdir(parents=True, exist_ok=True)
-    exes = {"linux": out_dir / f"fmuhost-{tag}", "windows": out_dir / f"fmuhost-{tag}.exe"}
+    exes = {"linux": out_dir / f"fmuhost-{tag}", "windows": out_dir / f"fmuhost-{tag}.exe",
+            "arm64": out_dir / f"fmuhost-{tag}-aarch64"}
     compilers = {
         "linux": ["gcc", "-D_POSIX_C_SOURCE=200809L", "-ldl", "-lm"],
         "windows": [MINGW, "-static"],
+        "arm64": [AARCH64_GCC, "-D_POSIX_C_SOURCE=200809L", "-ldl", "-lm"],
     }
     for platform, exe in exes.items():
         if exe.exists():
@@ -110,10 +125,13 @@ class Fmu:
 
     def binary(self, platform: str) -> Path:
         fmi2_dir, fmi3_dir, suffix = PLATFORMS[platform]
-        return self.folder / "binaries" / (fmi2_dir if self.version == 2 else fmi3_dir) / f"{self.model_id}{suffix}"
+        folder = fmi2_dir if self.version == 2 else fmi3_dir
+        if folder is None:
+            raise HostError(f"FMI {self.version}.0 has no binaries folder for {platform}")
+        return self.folder / "binaries" / folder / f"{self.model_id}{suffix}"
 
     def platforms(self) -> list[str]:
-        return [p for p in PLATFORMS if self.binary(p).is_file()]
+        return [p for p, dirs in PLATFORMS.items() if dirs[self.version - 2] is not None and self.binary(p).is_file()]
 
     def vr(self, name: str) -> int:
         return int(self.vars[name].valueReference)
@@ -147,7 +165,8 @@ class Fmu:
 @dataclass
 class Host:
     """Runs scripts through the host of one platform; `windows` under wine, in a prefix of its
-    own (created on first use, about 10 s), whose wineserver `close` stops."""
+    own (created on first use, about 10 s), whose wineserver `close` stops; `arm64` under
+    qemu-user."""
 
     exes: dict[str, Path]
     prefix: Path
@@ -178,6 +197,10 @@ class Host:
                     raise HostError(f"{WINE} is missing (Debian package wine64; cargo xtask setup installs it)")
                 self.prefix.mkdir(parents=True, exist_ok=True)
                 cmd = [str(WINE), str(self.exes["windows"]), windows_path(f)]
+            elif platform == "arm64":
+                if shutil.which(QEMU_AARCH64) is None:
+                    raise HostError(f"{QEMU_AARCH64} is missing (Debian package qemu-user; cargo xtask setup installs it)")
+                cmd = [QEMU_AARCH64, "-L", str(AARCH64_SYSROOT), str(self.exes["arm64"]), str(f)]
             else:
                 cmd = [str(self.exes["linux"]), str(f)]
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=self.env())

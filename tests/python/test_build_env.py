@@ -28,3 +28,30 @@ def test_the_runner_build_after_the_set_up_recompiles_no_pyo3() -> None:
             fresh[m["target"]["name"]] = m["fresh"]
     assert fresh.get("pyo3") is True and fresh.get("pyo3_ffi") is True, fresh
     assert fresh.get("heli2dof_native") is True, fresh
+
+
+def rust_string_array(source: str, name: str) -> list[str]:
+    """The strings of `const NAME: [&str; N] = [...]` in a Rust source."""
+    import re
+    m = re.search(rf"const {name}: \[&str; (\d+)\] = \[(.*?)\];", source, flags=re.S)
+    assert m, name
+    items = re.findall(r'"([^"]+)"', m.group(2))
+    assert len(items) == int(m.group(1)), (name, items)
+    return items
+
+
+def test_the_readme_names_every_debian_package_xtask_installs() -> None:
+    """The README's table of what the two commands install is the list xtask acts on: a
+    package added to xtask and not to the table (or the reverse, for the ones it names as
+    installed) fails here."""
+    main = (ROOT / "xtask" / "src" / "main.rs").read_text()
+    msrv = (ROOT / "xtask" / "src" / "msrv.rs").read_text()
+    pkgs = (rust_string_array(main, "DEBIAN_FOR_TESTS") + rust_string_array(msrv, "DEBIAN_PACKAGES")
+            + rust_string_array(msrv, "DEBIAN_ARM64_PACKAGES"))
+    assert "libstd-rust-dev:arm64" in pkgs and "wine64" in pkgs
+    readme = (ROOT / "README.md").read_text()
+    table = readme.split("| command | installs |", 1)[1].split("\n\n", 1)[0]
+    missing = [p for p in pkgs if f"`{p}`" not in table]
+    assert missing == [], f"xtask installs {missing}, which the README's install table does not name"
+    # Multiarch: the arm64 architecture is added before apt reads its index, and the README says so.
+    assert '"--add-architecture"' in main and "dpkg --add-architecture arm64" in table

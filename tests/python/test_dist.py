@@ -13,6 +13,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 from heli2dof.dist import main
 
 FMUS = ("Heli2DofPlant", "Heli2DofController")
@@ -40,7 +42,7 @@ def test_the_archive_is_deterministic_complete_and_checks_itself(tmp_path: Path,
             assert z.read(names[f"fmus/fmi2/{fid}.fmu"]) == (fmu_dir / f"{fid}.fmu").read_bytes()
             assert z.read(names[f"fmus/fmi3/{fid}.fmu"]) == (fmu_dir / "fmi3" / f"{fid}.fmu").read_bytes()
             assert manifest["fmus"][f"{fid}.fmu"]["platforms"] == ["linux64", "win64"]
-            assert manifest["fmus"][f"fmi3/{fid}.fmu"]["platforms"] == ["x86_64-linux", "x86_64-windows"]
+            assert manifest["fmus"][f"fmi3/{fid}.fmu"]["platforms"] == ["aarch64-linux", "x86_64-linux", "x86_64-windows"]
         assert manifest["glibc_baseline"] == "2.17" and manifest["files"] == len(sums)
         assert all(tuple(map(int, e["glibc_needed"].split("."))) <= (2, 17) for e in manifest["fmus"].values())
         for n in ("ssp/HeliClosedLoop.ssp", "ssp/HeliClosedLoop_ecos.ssp", "README.md", "docs/rig.md",
@@ -50,23 +52,32 @@ def test_the_archive_is_deterministic_complete_and_checks_itself(tmp_path: Path,
     assert [p.name for p in (tmp_path / "a").iterdir()] == [a.name]  # nothing half-written beside it
 
 
-def test_fmus_without_windows_binaries_are_refused_in_one_line(tmp_path: Path, fmu_dir: Path) -> None:
+@pytest.mark.parametrize(("sub", "dropped", "why"), [("", "win64", "Windows build"), ("fmi3", "aarch64-linux", "ARM64 build")])
+def test_fmus_without_a_platform_are_refused_in_one_line(tmp_path: Path, fmu_dir: Path, sub: str, dropped: str,
+                                                          why: str) -> None:
     d = tmp_path / "fmus"
     (d / "fmi3").mkdir(parents=True)
     for fid in FMUS:
-        shutil.copy(fmu_dir / "fmi3" / f"{fid}.fmu", d / "fmi3" / f"{fid}.fmu")
-        buf = io.BytesIO()
-        with zipfile.ZipFile(fmu_dir / f"{fid}.fmu") as src, zipfile.ZipFile(buf, "w") as dst:
-            for n in src.namelist():
-                if not n.startswith("binaries/win64/"):
-                    dst.writestr(n, src.read(n))
-        (d / f"{fid}.fmu").write_bytes(buf.getvalue())
+        for s in ("", "fmi3"):
+            src_path, dst_path = fmu_dir / s / f"{fid}.fmu", d / s / f"{fid}.fmu"
+            if s != sub:
+                shutil.copy(src_path, dst_path)
+                continue
+            buf = io.BytesIO()
+            with zipfile.ZipFile(src_path) as src, zipfile.ZipFile(buf, "w") as dst:
+                for n in src.namelist():
+                    if not n.startswith(f"binaries/{dropped}/"):
+                        dst.writestr(n, src.read(n))
+            dst_path.write_bytes(buf.getvalue())
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "heli2dof.dist", "--out", str(out), "--fmu-dir", str(d)],
                        capture_output=True, text=True, timeout=120)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.returncode == 2 and len(lines) == 1 and "no binaries/win64" in lines[0], r.stderr
+    assert r.returncode == 2 and len(lines) == 1 and f"no binaries/{dropped} (the {why}" in lines[0], r.stderr
     assert not out.exists()
+
+
+def test_a_bad_out_is_refused_in_one_line(fmu_dir: Path) -> None:
     r = subprocess.run([sys.executable, "-m", "heli2dof.dist", "--out", "/proc/heli2dof-dist", "--fmu-dir", str(fmu_dir)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--out /proc/heli2dof-dist: cannot be made or written" in r.stderr and "Traceback" not in r.stderr

@@ -36,15 +36,24 @@ def any_fmu(request: pytest.FixtureRequest, fmu_dir: Path) -> Path:
     return fmu_dir / ("fmi3" if version == "3.0" else "") / f"{model}.fmu"
 
 
-def is_fmi3(fmu: Path) -> bool:
-    return fmu.parent.name == "fmi3"
+# Every Linux binary an FMU carries: x86-64 in both standards, ARM64 in FMI 3.0 (FMI 2.0 has no
+# platform name for it).
+LINUX_BINARIES = [("2.0", "linux64"), ("3.0", "x86_64-linux"), ("3.0", "aarch64-linux")]
 
 
-def extract_so(fmu: Path, tmp_path: Path) -> Path:
+@pytest.fixture(params=[(v, d, m) for v, d in LINUX_BINARIES for m in FMUS], ids=lambda p: f"{p[2]}-FMI{p[0]}-{p[1]}")
+def linux_binary(request: pytest.FixtureRequest, fmu_dir: Path, tmp_path: Path) -> Path:
+    """One Linux binary, taken out of its FMU."""
+    version, folder, model = request.param
+    fmu = fmu_dir / ("fmi3" if version == "3.0" else "") / f"{model}.fmu"
     with zipfile.ZipFile(fmu) as z:
-        name = f"binaries/{'x86_64-linux' if is_fmi3(fmu) else 'linux64'}/{fmu.stem}.so"
+        name = f"binaries/{folder}/{model}.so"
         z.extract(name, tmp_path)
     return tmp_path / name
+
+
+def is_fmi3(fmu: Path) -> bool:
+    return fmu.parent.name == "fmi3"
 
 
 def test_fmpy_validate_finds_no_problems(any_fmu: Path) -> None:
@@ -60,12 +69,12 @@ def test_fmu_manipulation_toolbox_check_passes(any_fmu: Path) -> None:
     assert f"No semantic error against the FMI-{version[0]} standard" in r.stdout + r.stderr
 
 
-def test_exports_exactly_both_apis(any_fmu: Path, tmp_path: Path) -> None:
+def test_exports_exactly_both_apis(linux_binary: Path) -> None:
     """One binary serves both FMUs: every function of both standards' headers, nothing else."""
     import fmpy
     from fmi3_abi import header_functions
 
-    so = extract_so(any_fmu, tmp_path)
+    so = linux_binary
     out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
     symbols = {line.split()[-1] for line in out.splitlines() if line.strip()}
     fmi3 = header_functions(Path(fmpy.__file__).parent / "c-code" / "fmi3Functions.h")
@@ -73,12 +82,13 @@ def test_exports_exactly_both_apis(any_fmu: Path, tmp_path: Path) -> None:
     assert len(COMMON_CS) == 34 and len(ME_FUNCTIONS) == 10
 
 
-def test_binary_depends_only_on_system_libraries(any_fmu: Path, tmp_path: Path) -> None:
-    so = extract_so(any_fmu, tmp_path)
-    out = subprocess.run(["ldd", str(so)], capture_output=True, text=True, check=True).stdout
-    libs = [line.split()[0] for line in out.splitlines() if line.strip()]
-    assert libs, out
-    assert all(SYSTEM_LIBS.match(Path(lib).name) for lib in libs), libs
+def test_binary_depends_only_on_system_libraries(linux_binary: Path) -> None:
+    """The libraries the binary names (its NEEDED entries: objdump reads them for either
+    architecture, where ldd would have to run the arm64 loader)."""
+    out = subprocess.run(["objdump", "-p", str(linux_binary)], capture_output=True, text=True, check=True).stdout
+    libs = re.findall(r"^\s*NEEDED\s+(\S+)", out, flags=re.M)
+    assert "libc.so.6" in libs, out
+    assert all(SYSTEM_LIBS.match(lib) for lib in libs), libs
 
 
 # The oldest glibc the Linux binaries load on (the README's platform table says so; xtask's
@@ -92,10 +102,11 @@ def glibc_versions(so: Path) -> set[tuple[int, ...]]:
     return {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", out)}
 
 
-def test_the_linux_binary_needs_nothing_newer_than_the_glibc_baseline(any_fmu: Path, tmp_path: Path) -> None:
+def test_the_linux_binary_needs_nothing_newer_than_the_glibc_baseline(linux_binary: Path) -> None:
     """FMU vendors and the Reference-FMUs target glibc 2.17 (manylinux2014): a binary that asks
-    for a newer symbol version does not load on RHEL 8 (2.28) or Ubuntu 20.04 (2.31)."""
-    versions = glibc_versions(extract_so(any_fmu, tmp_path))
+    for a newer symbol version does not load on RHEL 8 (2.28) or Ubuntu 20.04 (2.31). 2.17 is
+    also the first glibc with ARM64."""
+    versions = glibc_versions(linux_binary)
     assert versions, "no GLIBC symbol versions: not a glibc binary?"
     too_new = sorted(v for v in versions if v > GLIBC_BASELINE)
     assert too_new == [], f"needs {['.'.join(map(str, v)) for v in too_new]}, newer than glibc 2.17"
@@ -109,10 +120,18 @@ def test_fmi3_archive_layout(fmu_dir: Path) -> None:
             names = z.namelist()
             assert names == sorted(names)
             assert set(names) == {"modelDescription.xml", "documentation/index.html", f"binaries/x86_64-linux/{model}.so",
-                                  f"binaries/x86_64-windows/{model}.dll", "terminalsAndIcons/terminalsAndIcons.xml"}
+                                  f"binaries/x86_64-windows/{model}.dll", f"binaries/aarch64-linux/{model}.so",
+                                  "terminalsAndIcons/terminalsAndIcons.xml"}
             assert all(i.date_time == (1980, 1, 1, 0, 0, 0) for i in z.infolist())
             binary = z.read(f"binaries/x86_64-linux/{model}.so")
             dll = z.read(f"binaries/x86_64-windows/{model}.dll")
+            # Each folder holds its machine's code: the ELF header's e_machine (62 x86-64,
+            # 183 AArch64), the PE header's machine (0x8664).
+            arm = z.read(f"binaries/aarch64-linux/{model}.so")
+            assert arm[:4] == binary[:4] == b"\x7fELF"
+            assert int.from_bytes(binary[18:20], "little") == 62 and int.from_bytes(arm[18:20], "little") == 183
+            pe = int.from_bytes(dll[0x3C:0x40], "little")
+            assert dll[pe:pe + 4] == b"PE\0\0" and int.from_bytes(dll[pe + 4:pe + 6], "little") == 0x8664
             doc = z.read("documentation/index.html").decode()
             token = read_model_description(str(fmu_dir / "fmi3" / f"{model}.fmu")).guid
             assert f"instantiationToken <code>{token}</code>. FMI 3.0" in doc

@@ -26,7 +26,9 @@ const DEBIAN_FOR_TESTS: [&str; 4] = ["libclang-dev", "valgrind", "gcc", "libtbb1
              heli2dof_native extension (built from native-py/ with maturin), the Linux build tools \
              zig and cargo-zigbuild (python/requirements-build.txt, into target/build-tools), and the Debian \
              packages of the Windows build (rustc, cargo, libstd-rust-dev-windows, \
-             gcc-mingw-w64-x86-64, wine64); `test`, `bench` and `setup` also the Debian packages \
+             gcc-mingw-w64-x86-64, wine64) and of the ARM64 build (the arm64 architecture added \
+             to dpkg, libstd-rust-dev:arm64, gcc-aarch64-linux-gnu, libc6-dev-arm64-cross, \
+             qemu-user); `test`, `bench` and `setup` also the Debian packages \
              libclang-dev, valgrind, gcc and libtbb12.",
     disable_help_subcommand = true,
     arg_required_else_help = true
@@ -39,16 +41,18 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Install everything: Debian packages libclang-dev, valgrind, gcc, libtbb12 (Ecos), and for the Windows
-    /// binaries rustc, cargo, libstd-rust-dev-windows, gcc-mingw-w64-x86-64, wine64 (apt-get, only
-    /// if missing), .venv with the pinned Python requirements and the heli2dof package
+    /// binaries rustc, cargo, libstd-rust-dev-windows, gcc-mingw-w64-x86-64, wine64, for the ARM64
+    /// ones (the arm64 architecture added to dpkg) libstd-rust-dev:arm64, gcc-aarch64-linux-gnu,
+    /// libc6-dev-arm64-cross, qemu-user (apt-get, only if missing), .venv with the pinned Python requirements and the heli2dof package
     /// (editable), and the heli2dof_native extension built from our crates with maturin
     Setup,
-    /// Build both FMUs (release) for Linux (linked by zig against glibc 2.17) and Windows and
-    /// package them deterministically into target/fmu/ (FMI 2.0) and target/fmu/fmi3/ (FMI 3.0)
+    /// Build both FMUs (release) for Linux (linked by zig against glibc 2.17), Windows and ARM64
+    /// Linux (FMI 3.0 only) and package them deterministically into target/fmu/ (FMI 2.0) and
+    /// target/fmu/fmi3/ (FMI 3.0)
     Fmus {
-        /// The platforms to build (default: Linux, and Windows where Debian's Rust 1.63 and
-        /// mingw-w64 are installed)
-        #[arg(long, value_delimiter = ',', value_name = "linux,windows")]
+        /// The platforms to build (default: Linux, and Windows and ARM64 where Debian's Rust 1.63
+        /// and their standard libraries and linkers are installed)
+        #[arg(long, value_delimiter = ',', value_name = "linux,windows,arm64")]
         platforms: Option<Vec<Platform>>,
     },
     /// The whole test suite, in stages: set-up, fmt, clippy, FMUs, native runner, Rust tests,
@@ -441,22 +445,45 @@ fn ensure_debian_packages(pkgs: &[&str], out: &Out) -> Res {
         .output()
         .map(|o| o.stdout != b"0\n")
         .unwrap_or(true);
-    let apt = |args: &[&str]| {
+    let as_root = |program: &str, args: &[&str]| {
         let mut c = if sudo {
             Command::new("sudo")
         } else {
-            Command::new("apt-get")
+            Command::new(program)
         };
         if sudo {
-            c.arg("apt-get");
+            c.arg(program);
         }
         c.args(args).env("DEBIAN_FRONTEND", "noninteractive");
         run_to(&mut c, out)
     };
+    let apt = |args: &[&str]| as_root("apt-get", args);
+    // A package of another architecture (`libstd-rust-dev:arm64`) needs that architecture in
+    // dpkg before apt's index is read.
+    for arch in foreign_architectures(&missing) {
+        eprintln!("xtask: adding the {arch} architecture to dpkg (multiarch, for {arch} packages)");
+        as_root("dpkg", &["--add-architecture", arch])?;
+    }
     apt(&["update", "-qq"])?;
     let mut args = vec!["install", "-y", "-qq", "--no-install-recommends"];
     args.extend(&missing);
     apt(&args)
+}
+
+/// The architectures of `pkgs` (`name:arch`) that dpkg does not have yet.
+fn foreign_architectures<'a>(pkgs: &[&'a str]) -> Vec<&'a str> {
+    let have = Command::new("dpkg")
+        .arg("--print-foreign-architectures")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).into_owned())
+        .unwrap_or_default();
+    let mut archs: Vec<&str> = pkgs
+        .iter()
+        .filter_map(|p| p.split_once(':').map(|(_, a)| a))
+        .filter(|a| !have.split_whitespace().any(|h| h == *a))
+        .collect();
+    archs.dedup();
+    archs
 }
 
 fn venv_python() -> PathBuf {
@@ -623,8 +650,13 @@ fn setup(with_test_tools: bool) -> Res {
     }
     // Another distribution has no such packages: say so and go on; the FMU build then says
     // what the Windows binaries lack.
-    if let Err(Failure::Msg(e)) = ensure_debian_packages(&msrv::DEBIAN_PACKAGES, &Out::Terminal) {
-        eprintln!("xtask: the Windows toolchain could not be installed: {e}");
+    let cross: Vec<&str> = msrv::DEBIAN_PACKAGES
+        .iter()
+        .chain(&msrv::DEBIAN_ARM64_PACKAGES)
+        .copied()
+        .collect();
+    if let Err(Failure::Msg(e)) = ensure_debian_packages(&cross, &Out::Terminal) {
+        eprintln!("xtask: the Windows and ARM64 toolchains could not be installed: {e}");
     }
     ensure_venv(&Out::Terminal)?;
     ensure_native_extension()
@@ -652,6 +684,7 @@ impl Background {
             let out = Out::Log(log);
             let mut pkgs = DEBIAN_FOR_TESTS.to_vec();
             pkgs.extend(msrv::DEBIAN_PACKAGES);
+            pkgs.extend(msrv::DEBIAN_ARM64_PACKAGES);
             let debian = ensure_debian_packages(&pkgs, &out);
             let ok = debian.is_ok();
             let _ = tx.send(debian);
@@ -720,13 +753,35 @@ enum Platform {
     Linux,
     /// x86-64 Windows, built with Debian's Rust 1.63 and mingw-w64 (see xtask/src/msrv.rs)
     Windows,
+    /// ARM64 Linux (FMI 3.0 only: FMI 2.0 names no such platform), built with Debian's Rust 1.63
+    /// and its arm64 standard library
+    Arm64,
 }
 
-/// Where a platform's binary lives in an FMU: FMI 2.0 and FMI 3.0 names, and the file suffix.
-fn platform_dirs(p: Platform) -> (&'static str, &'static str, &'static str) {
-    match p {
-        Platform::Linux => ("linux64", "x86_64-linux", "so"),
-        Platform::Windows => ("win64", "x86_64-windows", "dll"),
+impl Platform {
+    /// Where its binary lives in an FMU: the FMI 2.0 folder (None: FMI 2.0 has no name for
+    /// it), the FMI 3.0 one, and the file suffix.
+    fn dirs(self) -> (Option<&'static str>, &'static str, &'static str) {
+        match self {
+            Platform::Linux => (Some("linux64"), "x86_64-linux", "so"),
+            Platform::Windows => (Some("win64"), "x86_64-windows", "dll"),
+            Platform::Arm64 => (None, "aarch64-linux", "so"),
+        }
+    }
+
+    /// The folder under `binaries/` in an FMI 2.0 (`fmi3` false) or FMI 3.0 FMU.
+    fn dir(self, fmi3: bool) -> Option<&'static str> {
+        let (d2, d3, _) = self.dirs();
+        if fmi3 { Some(d3) } else { d2 }
+    }
+
+    /// The Rust 1.63 target of the platforms built by `msrv`.
+    fn msrv_target(self) -> Option<&'static str> {
+        match self {
+            Platform::Linux => None,
+            Platform::Windows => Some(msrv::WINDOWS),
+            Platform::Arm64 => Some(msrv::ARM64),
+        }
     }
 }
 
@@ -736,26 +791,22 @@ struct Built(Vec<(Platform, PathBuf)>);
 impl Built {
     /// The platforms' folder names under `binaries/`.
     fn names(&self, fmi3: bool) -> Vec<&'static str> {
-        self.0
-            .iter()
-            .map(|(p, _)| {
-                let (d2, d3, _) = platform_dirs(*p);
-                if fmi3 { d3 } else { d2 }
-            })
-            .collect()
+        self.0.iter().filter_map(|(p, _)| p.dir(fmi3)).collect()
     }
 
     fn binaries(&self, id: &str, fmi3: bool) -> Res<Vec<(String, Vec<u8>)>> {
         let mut out = Vec::new();
         for (p, dir) in &self.0 {
-            let (dir2, dir3, ext) = platform_dirs(*p);
-            let file = match p {
-                Platform::Linux => dir.join(format!("lib{}.so", id.to_lowercase())),
-                Platform::Windows => dir.join(format!("{}.dll", id.to_lowercase())),
+            let Some(folder) = p.dir(fmi3) else {
+                continue;
+            };
+            let ext = p.dirs().2;
+            let file = match ext {
+                "dll" => dir.join(format!("{}.dll", id.to_lowercase())),
+                _ => dir.join(format!("lib{}.so", id.to_lowercase())),
             };
             let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
-            let dir = if fmi3 { dir3 } else { dir2 };
-            out.push((format!("binaries/{dir}/{id}.{ext}"), bytes));
+            out.push((format!("binaries/{folder}/{id}.{ext}"), bytes));
         }
         Ok(out)
     }
@@ -817,25 +868,37 @@ fn package_fmi3(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
 
 /// Which platforms to build: those asked for, or by default every platform this machine can
 /// build for (saying in one line what it cannot, and why). `required` (the results, the test
-/// suite) refuses to go on without Windows.
+/// suite) refuses to go on without every platform.
 fn chosen_platforms(asked: Option<&[Platform]>, required: bool) -> Res<Vec<Platform>> {
-    let missing = msrv::missing();
-    match (asked, missing) {
-        (Some(p), Some(why)) if p.contains(&Platform::Windows) => Err(format!(
-            "--platforms windows: the Windows build needs {why}; `cargo xtask setup` installs them on Debian"
-        )
-        .into()),
-        (Some(p), _) => Ok(p.to_vec()),
-        (None, None) => Ok(vec![Platform::Linux, Platform::Windows]),
-        (None, Some(why)) if required => Err(format!(
-            "the FMUs must carry Windows binaries here, which needs {why}; `cargo xtask setup` installs them on Debian"
-        )
-        .into()),
-        (None, Some(why)) => {
-            eprintln!("xtask: building Linux-only FMUs: the Windows build needs {why}");
-            Ok(vec![Platform::Linux])
+    let why_not = |p: Platform| p.msrv_target().and_then(msrv::missing);
+    if let Some(asked) = asked {
+        for p in asked {
+            if let Some(why) = why_not(*p) {
+                return Err(format!(
+                    "--platforms {}: its build needs {why}; `cargo xtask setup` installs them on Debian",
+                    format!("{p:?}").to_lowercase()
+                )
+                .into());
+            }
+        }
+        return Ok(asked.to_vec());
+    }
+    let mut chosen = Vec::new();
+    for p in [Platform::Linux, Platform::Windows, Platform::Arm64] {
+        match why_not(p) {
+            None => chosen.push(p),
+            Some(why) if required => {
+                return Err(format!(
+                    "the FMUs must carry {p:?} binaries here, which needs {why}; `cargo xtask setup` installs them on Debian"
+                )
+                .into());
+            }
+            Some(why) => {
+                eprintln!("xtask: building FMUs without {p:?} binaries: that build needs {why}")
+            }
         }
     }
+    Ok(chosen)
 }
 
 fn fmus_for(platforms: &[Platform]) -> Res {
@@ -891,6 +954,33 @@ fn ensure_build_tools() -> Res {
     Ok(())
 }
 
+/// A linker for Debian's cargo that links for `zig_target` (zig's name) against glibc
+/// GLIBC_BASELINE's symbols: the script cargo-zigbuild itself writes for its own builds, which
+/// goes through its argument filter (it drops what zig's linker does not take, `-lgcc_s`: zig
+/// links its own unwinder).
+fn zig_linker(zig_target: &str) -> Res<PathBuf> {
+    ensure_build_tools()?;
+    let tools = build_tools();
+    let q = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    let script = format!(
+        "#!/bin/sh\n# Generated by cargo xtask (zig_linker in xtask/src/main.rs).\n\
+         export PYTHONPATH={}\nexport CARGO_ZIGBUILD_ZIG_COMMAND={}\n\
+         export CARGO_ZIGBUILD_ZIG_COMMAND_ARGS='-m ziglang'\n\
+         exec {} zig cc -- -g -fno-sanitize=all -target {zig_target}.{GLIBC_BASELINE} \"$@\"\n",
+        q(&tools),
+        q(&venv_python()),
+        q(&tools.join("bin/cargo-zigbuild")),
+    );
+    let path = tools.join(format!("zigcc-{zig_target}.{GLIBC_BASELINE}.sh"));
+    if std::fs::read_to_string(&path).ok().as_deref() != Some(script.as_str()) {
+        std::fs::write(&path, &script).map_err(|e| format!("{}: {e}", path.display()))?;
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(path)
+}
+
 /// The Linux binaries, linked by zig against glibc GLIBC_BASELINE's symbols; into
 /// target/x86_64-unknown-linux-gnu/release.
 fn build_linux_fmus() -> Res {
@@ -926,7 +1016,11 @@ fn package_fmus(platforms: &[Platform]) -> Res {
                 build_linux_fmus()?;
                 built.push((*p, root().join("target").join(LINUX_TARGET).join("release")));
             }
-            Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS)?)),
+            Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS, None)?)),
+            Platform::Arm64 => {
+                let linker = zig_linker("aarch64-linux-gnu")?;
+                built.push((*p, msrv::build(msrv::ARM64, Some(&linker))?));
+            }
         }
     }
     let built = Built(built);
@@ -934,12 +1028,19 @@ fn package_fmus(platforms: &[Platform]) -> Res {
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
     let out3 = out.join("fmi3");
     std::fs::create_dir_all(&out3).map_err(|e| e.to_string())?;
-    let names: Vec<String> = platforms.iter().map(|p| format!("{p:?}")).collect();
     for (_, id) in FMUS {
         let p = package(id, &out, &built)?;
-        eprintln!("xtask: wrote {} ({})", p.display(), names.join(", "));
+        eprintln!(
+            "xtask: wrote {} ({})",
+            p.display(),
+            built.names(false).join(", ")
+        );
         let p = package_fmi3(id, &out3, &built)?;
-        eprintln!("xtask: wrote {} ({})", p.display(), names.join(", "));
+        eprintln!(
+            "xtask: wrote {} ({})",
+            p.display(),
+            built.names(true).join(", ")
+        );
     }
     Ok(())
 }
@@ -1326,7 +1427,7 @@ fn bench(reps: u32) -> Res {
     let windows = st.run(
         "the Windows DLL under wine beside the Linux binaries (our C host)",
         || {
-            let msrv_linux = msrv::build(msrv::LINUX)?;
+            let msrv_linux = msrv::build(msrv::LINUX, None)?;
             bench_output(
                 python(&["-m", "heli2dof.hostbench", "--reps", &reps, "--msrv-linux"])
                     .arg(msrv_linux)

@@ -1,8 +1,9 @@
-//! The Rust 1.63 build of the FMU crates: the Windows DLLs (and the check that the FMU crates
-//! build with the oldest toolchain we ship for).
+//! The Rust 1.63 build of the FMU crates: the Windows DLLs, the ARM64 Linux binaries (and the
+//! check that the FMU crates build with the oldest toolchain we ship for).
 //!
 //! rustup cannot add targets here, but Debian's packages carry rustc 1.63 with the
-//! `x86_64-pc-windows-gnu` standard library, cargo 1.65 and the mingw-w64 linker. cargo 1.65
+//! `x86_64-pc-windows-gnu` standard library (and, through multiarch, the `aarch64-unknown-linux-gnu`
+//! one), cargo 1.65 and the mingw-w64 and aarch64 linkers. cargo 1.65
 //! cannot read this workspace (resolver 3, edition 2024 tools, lockfile v4) and has no sparse
 //! index, so the FMU crates are staged into a workspace of their own under `target/msrv/` with
 //! the lockfile `Cargo.msrv.lock`, their dependencies are vendored by the current cargo, and
@@ -25,6 +26,9 @@ const CRATES: [&str; 5] = [
     "controller-fmu",
 ];
 pub const WINDOWS: &str = "x86_64-pc-windows-gnu";
+/// ARM64 Linux: Debian's `libstd-rust-dev:arm64` (the arm64 architecture added to dpkg), linked
+/// by zig against glibc 2.17's symbols as the x86-64 binaries are; run here under qemu-user.
+pub const ARM64: &str = "aarch64-unknown-linux-gnu";
 /// The same crates for Linux with Rust 1.63: the benchmarks tell the compiler's share of the
 /// Windows DLL's time from the platform's with it.
 pub const LINUX: &str = "x86_64-unknown-linux-gnu";
@@ -46,14 +50,24 @@ pub const DEBIAN_PACKAGES: [&str; 5] = [
     "gcc-mingw-w64-x86-64",
     "wine64",
 ];
+/// What the ARM64 build and its tests need from Debian beyond `DEBIAN_PACKAGES`: the arm64
+/// standard library of the same rustc (a package of the arm64 architecture, which set-up adds to
+/// dpkg first); for the tests, the cross C compiler of our C host with the arm64 C library that
+/// qemu-user loads the binaries against.
+pub const DEBIAN_ARM64_PACKAGES: [&str; 4] = [
+    "libstd-rust-dev:arm64",
+    "gcc-aarch64-linux-gnu",
+    "libc6-dev-arm64-cross",
+    "qemu-user",
+];
 
 fn io<T>(r: std::io::Result<T>, what: &Path) -> Res<T> {
     r.map_err(|e| format!("{}: {e}", what.display()).into())
 }
 
-/// Why the Windows build cannot run here, or None when it can.
-pub fn missing() -> Option<String> {
-    let std_dir = Path::new("/usr/lib/rustlib").join(WINDOWS);
+/// Why the build for `target` (WINDOWS, ARM64 or LINUX) cannot run here, or None when it can.
+pub fn missing(target: &str) -> Option<String> {
+    let std_dir = Path::new("/usr/lib/rustlib").join(target);
     let have = |p: &str| Path::new(p).exists();
     let on_path = |p: &str| {
         Command::new(p)
@@ -69,12 +83,23 @@ pub fn missing() -> Option<String> {
     if !have(&cargo) {
         lacking.push(format!("cargo at {cargo} (Debian package cargo)"));
     }
+    let (std_package, linker) = match target {
+        WINDOWS => (
+            "libstd-rust-dev-windows",
+            Some((MINGW_GCC, "gcc-mingw-w64-x86-64")),
+        ),
+        ARM64 => ("libstd-rust-dev:arm64", None),
+        _ => ("libstd-rust-dev", None),
+    };
     if !std_dir.exists() {
-        lacking
-            .push("its Windows standard library (Debian package libstd-rust-dev-windows)".into());
+        lacking.push(format!(
+            "its {target} standard library (Debian package {std_package})"
+        ));
     }
-    if !on_path(MINGW_GCC) {
-        lacking.push("the mingw-w64 linker (Debian package gcc-mingw-w64-x86-64)".into());
+    if let Some((gcc, package)) = linker
+        && !on_path(gcc)
+    {
+        lacking.push(format!("the linker {gcc} (Debian package {package})"));
     }
     if lacking.is_empty() {
         None
@@ -270,9 +295,9 @@ fn cargo_home(vendor: &Path) -> Res<PathBuf> {
     Ok(home)
 }
 
-/// Build the two FMU cdylibs with Debian's Rust 1.63 for `target`; returns the directory
-/// holding them.
-pub fn build(target: &str) -> Res<PathBuf> {
+/// Build the two FMU cdylibs with Debian's Rust 1.63 for `target`, linked by `linker` (None:
+/// the target's default, mingw-w64 for Windows); returns the directory holding them.
+pub fn build(target: &str, linker: Option<&Path>) -> Res<PathBuf> {
     let ws = stage()?;
     let home = cargo_home(&resolve_and_vendor(&ws)?)?;
     let target_dir = msrv_dir().join("target");
@@ -293,6 +318,13 @@ pub fn build(target: &str) -> Res<PathBuf> {
             "--target",
             target,
         ]);
+    if let Some(linker) = linker {
+        let var = format!(
+            "CARGO_TARGET_{}_LINKER",
+            target.to_uppercase().replace('-', "_")
+        );
+        c.env(var, linker);
+    }
     for k in ["plant-fmu", "controller-fmu"] {
         c.args(["-p", k]);
     }

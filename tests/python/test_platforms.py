@@ -1,8 +1,10 @@
-"""The Windows binaries inside the packaged FMUs, run under wine by our C host compiled with
-mingw-w64, against the Linux binaries run by the same host source compiled with gcc: one script,
-two transcripts, compared line by line (statuses and log messages exactly, values to the
-rounding level). Wine is not a real Windows: these tests show that the DLLs load, link only
-against system DLLs and compute what the Linux binaries compute."""
+"""The Windows and ARM64 binaries inside the packaged FMUs against the x86-64 Linux ones: the
+Windows DLLs run under wine by our C host compiled with mingw-w64, the ARM64 binaries (FMI 3.0
+only) under qemu-user by the same host compiled with Debian's aarch64 cross gcc, the Linux
+binaries by it compiled with gcc: one script, two transcripts, compared line by line (statuses
+and log messages exactly, values to the rounding level). Wine is not a real Windows and qemu-user
+not an ARM64 machine: these tests show that the binaries load, link only against system
+libraries and compute what the Linux binaries compute."""
 
 from __future__ import annotations
 
@@ -28,8 +30,11 @@ IDS = ("Heli2DofPlant", "Heli2DofController")
 # Windows system DLLs: present on every Windows, nothing to ship beside the FMU.
 SYSTEM_DLLS = {"advapi32.dll", "bcrypt.dll", "kernel32.dll", "msvcrt.dll", "userenv.dll", "ws2_32.dll", "ntdll.dll"}
 # Different compilers (rustc 1.95 and 1.63, their LLVMs) and maths libraries (glibc's libm and
-# the mingw/msvcrt one) may round a last bit differently; more than this is not rounding.
-ROUNDING = 1e-9
+# the mingw/msvcrt one; glibc's x86-64 and aarch64 ones) may round a last bit differently; more
+# than this is not rounding. ARM64 is held to what the issue that added it asked: 1e-12 rad.
+ROUNDING = {"windows": 1e-9, "arm64": 1e-12}
+# The other platform each FMI version carries besides x86-64 Linux.
+OTHERS = [(2, "windows"), (3, "windows"), (3, "arm64")]
 
 
 @pytest.fixture(scope="module")
@@ -46,19 +51,20 @@ def fmus(fmu_dir: Path) -> Iterator[dict[tuple[int, str], Fmu]]:
         f.close()
 
 
-def both(host: Host, script_for: Any) -> dict[str, list[str]]:
-    """The transcripts of the script `script_for(platform)` on Linux and under wine."""
-    return {p: host.run(p, script_for(p)) for p in ("linux", "windows")}
+def both(host: Host, script_for: Any, other: str) -> dict[str, list[str]]:
+    """The transcripts of the script `script_for(platform)` on Linux and on `other` (under wine
+    or qemu-user)."""
+    return {p: host.run(p, script_for(p)) for p in ("linux", other)}
 
 
 def numbers(line: str) -> list[float]:
     return [unreal(w) for w in line.split() if re.fullmatch(r"x[0-9a-f]{16}", w)]
 
 
-def assert_alike(t: dict[str, list[str]]) -> float:
+def assert_alike(t: dict[str, list[str]], other: str) -> float:
     """Same lines, same statuses and messages; values equal to the rounding level. Returns the
     largest difference of a value."""
-    lin, win = t["linux"], t["windows"]
+    lin, win = t["linux"], t[other]
     assert len(lin) == len(win), (lin[-3:], win[-3:])
     worst = 0.0
     for a, b in zip(lin, win):
@@ -76,14 +82,14 @@ def assert_alike(t: dict[str, list[str]]) -> float:
 
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("fmu_id", IDS)
-def test_every_fmu_carries_linux_and_windows_binaries(fmus: dict[tuple[int, str], Fmu], version: int, fmu_id: str) -> None:
+def test_every_fmu_carries_every_platform(fmus: dict[tuple[int, str], Fmu], version: int, fmu_id: str) -> None:
     f = fmus[(version, fmu_id)]
-    assert f.platforms() == ["linux", "windows"]
+    assert f.platforms() == {2: ["linux", "windows"], 3: ["linux", "windows", "arm64"]}[version]
     names = zipfile.ZipFile(f.path).namelist()
-    expected = {2: ["linux64", "win64"], 3: ["x86_64-linux", "x86_64-windows"]}[version]
-    assert sorted(n.split("/")[1] for n in names if n.startswith("binaries/")) == expected
+    expected = {2: ["linux64", "win64"], 3: ["x86_64-linux", "x86_64-windows", "aarch64-linux"]}[version]
+    assert sorted(n.split("/")[1] for n in names if n.startswith("binaries/")) == sorted(expected)
     doc = (f.folder / "documentation" / "index.html").read_text()
-    assert f"Platforms (binaries inside): <code>{expected[0]}</code>, <code>{expected[1]}</code>." in doc
+    assert f"Platforms (binaries inside): {', '.join(f'<code>{e}</code>' for e in expected)}." in doc
     # The model description says so too, in its place for tool-specific data.
     md = (f.folder / "modelDescription.xml").read_text()
     assert re.findall(r'<Platform name="([^"]+)"/>', md) == expected
@@ -123,23 +129,26 @@ def loop_values(f: Fmu, spec: Any) -> dict[str, Any]:
     return spec.plant_values(starts)
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_the_paper_closed_loop_on_windows_is_the_linux_one(host: Host, fmus: dict[tuple[int, str], Fmu], version: int) -> None:
+@pytest.mark.parametrize(("version", "other"), OTHERS)
+def test_the_paper_closed_loop_on_another_platform_is_the_linux_one(
+        host: Host, fmus: dict[tuple[int, str], Fmu], version: int, other: str) -> None:
     plant, ctrl = fmus[(version, IDS[0])], fmus[(version, IDS[1])]
-    worst = {}
+    worst, identical = {}, 0
     for spec in paper_runs():
         t = both(host, lambda p: closed_loop_script(
             plant, ctrl, p, spec.stop_time, spec.step, 1,
-            loop_values(plant, spec), {**spec.controller, "law": spec.law}))
-        assert t["linux"][-1] == t["windows"][-1] == "loop 0"
-        a, b = np.array(rows(t["linux"])), np.array(rows(t["windows"]))
+            loop_values(plant, spec), {**spec.controller, "law": spec.law}), other)
+        assert t["linux"][-1] == t[other][-1] == "loop 0"
+        a, b = np.array(rows(t["linux"])), np.array(rows(t[other]))
         assert a.shape == b.shape == (10001, 7)
         worst[spec.name] = float(np.max(np.abs(a[:, 1:5] - b[:, 1:5])))
-        # The loop tracks: the paper's claims are the Linux suite's business, but a Windows
-        # loop that agreed with a diverging Linux one would be no evidence.
+        identical += int(np.array_equal(a, b))
+        # The loop tracks: the paper's claims are the Linux suite's business, but a loop that
+        # agreed with a diverging Linux one would be no evidence.
         assert np.all(np.abs(a[:, 1]) < 1.0)
-    print(f"FMI {version}.0 CS, largest |Linux - Windows| of theta, psi, rates per run: {worst}")
-    assert max(worst.values()) <= ROUNDING, worst
+    print(f"FMI {version}.0 CS, largest |Linux - {other}| of theta, psi, rates per run: {worst}; "
+          f"{identical} of {len(worst)} runs bit-identical in every column")
+    assert max(worst.values()) <= ROUNDING[other], worst
 
 
 def me_script(f: Fmu, n_states: int, n_z: int, platform: str, inputs: dict[str, float], points: int = 5) -> str:
@@ -170,14 +179,15 @@ def me_script(f: Fmu, n_states: int, n_z: int, platform: str, inputs: dict[str, 
     return "\n".join(lines)
 
 
-@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize(("version", "other"), OTHERS)
 @pytest.mark.parametrize("fmu_id", IDS)
-def test_model_exchange_on_windows_is_the_linux_one(host: Host, fmus: dict[tuple[int, str], Fmu], version: int, fmu_id: str) -> None:
+def test_model_exchange_on_another_platform_is_the_linux_one(
+        host: Host, fmus: dict[tuple[int, str], Fmu], version: int, other: str, fmu_id: str) -> None:
     fmi2 = fmus[(2, fmu_id)]
     n_states, n_z = len(fmi2.md.derivatives), fmi2.md.numberOfEventIndicators
     inputs = {"Vp": 0.3, "Vy": 3.0} if fmu_id == IDS[0] else {"theta": 0.01, "psi": 0.02, "dtheta": 0.1, "dpsi": -0.1}
-    t = both(host, lambda p: me_script(fmus[(version, fmu_id)], n_states, n_z, p, inputs))
-    worst = assert_alike(t)
+    t = both(host, lambda p: me_script(fmus[(version, fmu_id)], n_states, n_z, p, inputs), other)
+    worst = assert_alike(t, other)
     lin = t["linux"]
     # One column per known (an FMI 3.0 array is one known) at each of the 5 points.
     knowns = len(fmus[(version, fmu_id)].md.derivatives) + len(inputs)
@@ -189,16 +199,17 @@ def test_model_exchange_on_windows_is_the_linux_one(host: Host, fmus: dict[tuple
         # The reference's corner is a time event: the update announces it.
         updates = [ln for ln in lin if ln.startswith("update ")]
         assert any(ln.split()[5] == "1" for ln in updates), updates
-    print(f"FMI {version}.0 ME {fmu_id}: largest |Linux - Windows| {worst:.3g}")
-    assert worst <= ROUNDING
+    print(f"FMI {version}.0 ME {fmu_id}: largest |Linux - {other}| {worst:.3g}")
+    assert worst <= ROUNDING[other]
 
 
 def test_fmu_state_blobs_cross_platforms(host: Host, fmus: dict[tuple[int, str], Fmu], tmp_path: Path) -> None:
-    """A state saved by either binary restores in the other and continues as it would have."""
+    """A state saved by any binary restores in every other and continues as it would have."""
     spec = next(s for s in paper_runs() if s.name == "S4_srasmc")
     h = real(1e-3)
     for version in (2, 3):
         plant, ctrl = fmus[(version, IDS[0])], fmus[(version, IDS[1])]
+        platforms = plant.platforms()
 
         def head(p: str) -> str:
             full = closed_loop_script(plant, ctrl, p, 1.0, 1e-3, 50, loop_values(plant, spec), {**spec.controller, "law": spec.law})
@@ -211,20 +222,22 @@ def test_fmu_state_blobs_cross_platforms(host: Host, fmus: dict[tuple[int, str],
             saves = [f"getstate {s}\nsave {s} FILE:{blob(p, s)}" for s in (0, 1)]
             return "\n".join([head(p), f"loop 500 {h} 100 0 1 0", *saves, f"loop 500 {h} 50 {real(0.5)} 1 0"])
 
-        straight = {p: host.run(p, saving(p)) for p in ("linux", "windows")}
-        for p in ("linux", "windows"):
+        straight = {p: host.run(p, saving(p)) for p in platforms}
+        for p in platforms:
             assert straight[p][-1] == "loop 0", straight[p][-5:]
             assert all(blob(p, s).stat().st_size > 16 for s in (0, 1))
-        for p, other in (("linux", "windows"), ("windows", "linux")):
+        for p, other in ((p, o) for p in platforms for o in platforms if p != o):
             restores = [f"restore {s} FILE:{blob(other, s)}" for s in (0, 1)]
             got = host.run(p, "\n".join([head(p), *restores, f"loop 500 {h} 50 {real(0.5)} 1 0"]))
             assert [ln for ln in got if ln.startswith("restore")] == ["restore 0", "restore 0"], got  # both statuses OK
             cont = np.array(rows(got))
             ref = np.array(rows(straight[p]))[-len(cont):]
             assert cont.shape == (11, 7) and abs(cont[0, 0] - 0.5) < 1e-12
-            assert np.max(np.abs(cont - ref)) <= ROUNDING, np.max(np.abs(cont - ref))
+            bound = min(ROUNDING[q] for q in (p, other) if q in ROUNDING)
+            assert np.max(np.abs(cont - ref)) <= bound, (p, other, np.max(np.abs(cont - ref)))
+        same = {q: all(blob("linux", s).read_bytes() == blob(q, s).read_bytes() for s in (0, 1)) for q in platforms[1:]}
         print(f"FMI {version}.0: blob sizes {[blob('linux', s).stat().st_size for s in (0, 1)]}, "
-              f"Linux and Windows blobs {'identical' if all(blob('linux', s).read_bytes() == blob('windows', s).read_bytes() for s in (0, 1)) else 'different'}")
+              f"blobs byte-identical to Linux's: {same}")
 
 
 def bad_input_script(f: Fmu, platform: str, corrupt: Path) -> str:
@@ -253,9 +266,10 @@ def bad_input_script(f: Fmu, platform: str, corrupt: Path) -> str:
     ])
 
 
-@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize(("version", "other"), OTHERS)
 @pytest.mark.parametrize("fmu_id", IDS)
-def test_bad_input_is_refused_alike(host: Host, fmus: dict[tuple[int, str], Fmu], version: int, fmu_id: str, tmp_path: Path) -> None:
+def test_bad_input_is_refused_alike(host: Host, fmus: dict[tuple[int, str], Fmu], version: int, other: str, fmu_id: str,
+                                    tmp_path: Path) -> None:
     f = fmus[(version, fmu_id)]
     good = tmp_path / "good.bin"
     host.run("linux", "\n".join([f"load 0 {f.version} BIN:{f.binary('linux')}", f"inst 0 cs x {f.token}", f"init 0 0 {real(1)}",
@@ -264,8 +278,8 @@ def test_bad_input_is_refused_alike(host: Host, fmus: dict[tuple[int, str], Fmu]
     blob[len(blob) // 2] ^= 0x10
     corrupt = tmp_path / "corrupt.bin"
     corrupt.write_bytes(bytes(blob))
-    t = both(host, lambda p: bad_input_script(f, p, corrupt))
-    assert t["linux"] == t["windows"], [(a, b) for a, b in zip(t["linux"], t["windows"]) if a != b]
+    t = both(host, lambda p: bad_input_script(f, p, corrupt), other)
+    assert t["linux"] == t[other], [(a, b) for a, b in zip(t["linux"], t[other]) if a != b]
     lin = t["linux"]
     status = {ln.split()[0] + str(i): ln.split()[1] for i, ln in enumerate(lin) if not ln.startswith("log ")}
     refused = [ln for ln in lin if ln.startswith("log 3 ")]
@@ -278,9 +292,11 @@ def test_bad_input_is_refused_alike(host: Host, fmus: dict[tuple[int, str], Fmu]
     assert lin[-2] == "reset 0" or lin[-2].startswith("reset 0") or "reset 0" in lin
     steps = [v for k, v in status.items() if k.startswith("step")]
     assert steps[0] == "3" and steps[-1] == "0", lin
-    print(f"FMI {version}.0 {fmu_id}: {len(refused)} refusals, identical transcripts on Linux and Windows")
+    print(f"FMI {version}.0 {fmu_id}: {len(refused)} refusals, identical transcripts on Linux and {other}")
 
 
-def test_host_has_wine_and_mingw() -> None:
+def test_host_has_wine_mingw_qemu_and_the_aarch64_compiler() -> None:
     """What the set-up installs for these tests (a missing one would skip nothing: it fails)."""
     assert hostmod.WINE.exists() and shutil.which(hostmod.MINGW)
+    assert shutil.which(hostmod.QEMU_AARCH64) and shutil.which(hostmod.AARCH64_GCC)
+    assert (hostmod.AARCH64_SYSROOT / "lib" / "libc.so.6").exists()
