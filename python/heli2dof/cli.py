@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if args else 2
     cmd, rest = args[0], args[1:]
     if cmd == "scenarios":
-        from .scenarios import main as scenarios
+        from .scenarios.job import main as scenarios
 
         return scenarios(rest, prog="heli2dof scenarios")
     if cmd == "study":
@@ -36,10 +36,10 @@ def main(argv: list[str] | None = None) -> int:
 
         return tune(rest, prog="heli2dof tune")
     if cmd == "ssp":
-        from .sspmaster import main as ssp
+        from .masters.sspmaster import main as ssp
 
         return ssp(rest, prog="heli2dof ssp")
-    from .validate import nearest
+    from .spec.validate import nearest
 
     print(f"heli2dof: unknown command {cmd!r}{nearest(cmd, COMMANDS)}; commands: {', '.join(COMMANDS)}", file=sys.stderr)
     return 2

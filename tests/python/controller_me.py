@@ -22,7 +22,7 @@ def buf(n: int) -> tuple[np.ndarray, Any]:
 def me_instance(fmu_dir: Path, fmi: int, params: dict[str, Any], point: list[float]) -> Any:
     """Through fmpy: `params` and the measurement `point` set in initialization, so that the
     first event decides the adaptation mode there."""
-    from heli2dof.fmu import open_instance
+    from heli2dof.fmi.fmi2 import open_instance
 
     c = open_instance(fmu_dir, "Heli2DofController", "controller", fmi, True)
     c.instantiate()

@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 from controller_me import abi_instance, assert_partials_match, buf, me_instance
-from heli2dof.config import RunSpec
-from heli2dof.cosim import simulate
-from heli2dof.memaster import simulate_me
+from heli2dof.spec.config import RunSpec
+from heli2dof.masters.cosim import simulate
+from heli2dof.masters.memaster import simulate_me
 
 W = [f"W_hat_{i}_{j}" for i in range(1, 6) for j in (1, 2)]
 G = [f"g_hat_{a}_{b}" for a in (1, 2) for b in (1, 2)]

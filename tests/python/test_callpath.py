@@ -10,8 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from heli2dof.callpath import compile_floor, run
-from heli2dof.host import Fmu
+from heli2dof.bench.callpath import compile_floor, run
+from heli2dof.fmi.host import Fmu
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,7 +34,7 @@ def test_the_c_floor_does_the_fmus_arithmetic(fmu_dir: Path, tmp_path: Path) -> 
 
 
 def test_a_bad_argument_is_one_line() -> None:
-    r = subprocess.run([sys.executable, "-m", "heli2dof.callpath", "--reps", "zero"], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "heli2dof.bench.callpath", "--reps", "zero"], capture_output=True, text=True,
                        cwd=ROOT, timeout=60)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.count("\n") == 1 and "--reps" in r.stderr and "zero" in r.stderr, r.stderr

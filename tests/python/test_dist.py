@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from heli2dof.dist import main
+from heli2dof.dist.archive import main
 
 FMUS = ("Heli2DofPlant", "Heli2DofController")
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heli2dof.sspmaster import run as our_master
+from heli2dof.masters.sspmaster import run as our_master
 
 SETS = ("S1", "S2", "S3", "S4")
 # (Ecos's column, ours): the feedback signals both ways.

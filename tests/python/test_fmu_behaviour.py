@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from heli2dof.fmu import FmuError, Slave
+from heli2dof.fmi.errors import FmuError
+from heli2dof.fmi.fmi2 import Slave
 
 H = 1e-3
 MEAS = ["theta", "psi", "dtheta", "dpsi"]
@@ -216,7 +217,7 @@ def test_saturated_steps_counts_the_steps_taken_from_a_saturated_point(fmu_dir: 
     """`saturated_steps` is what a host gets by reading `saturated` at every point it steps from
     (the study engine reads it once per run instead): equal at every point, kept in an FMU state,
     and 0 again after a reset."""
-    from heli2dof.fmu import open_instance
+    from heli2dof.fmi.fmi2 import open_instance
 
     with open_instance(fmu_dir, "Heli2DofPlant", "p", fmi) as p, open_instance(fmu_dir, "Heli2DofController", "c", fmi) as c:
         for s, params in ((p, {}), (c, {"reference": "step"})):

@@ -18,7 +18,7 @@ def native(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
     if not exe.exists():
         subprocess.run(["cargo", "build", "--release", "--quiet", "-p", "heli-cosim"], cwd=ROOT, check=True)
     out = tmp_path_factory.mktemp("native")
-    subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/scenarios.toml"),
+    subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/spec/scenarios.toml"),
                     "run", "--out", str(out)], check=True, capture_output=True)
     return out
 
@@ -39,8 +39,8 @@ def _bits(a: np.ndarray) -> bytes:
 
 
 def s1_variants() -> list[str]:
-    from heli2dof.config import load, runs
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.spec.config import load, runs
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
 
     return [s.name for s in runs(load([DEFAULT_SCENARIOS]), ["S1"], None, True, None) if s.variant]
 
@@ -50,9 +50,9 @@ def test_the_scenario_jobs_native_runs_are_the_fmpy_masters_bit_for_bit(fmu_dir:
     """The default job runs its variants, rig studies and refinements through the native runner
     (`cosim.CoSimulation.run`): every recorded column, its type and the controller's settings are
     the fmpy master's, for every variant of the scenario file (on S1, both laws)."""
-    from heli2dof.config import load, runs
-    from heli2dof.cosim import CoSimulation, simulate
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.spec.config import load, runs
+    from heli2dof.masters.cosim import CoSimulation, simulate
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
 
     spec = next(s for s in runs(load([DEFAULT_SCENARIOS]), ["S1"], None, True, None) if s.name == run)
     cosim = CoSimulation.for_job(fmu_dir, 2)
@@ -67,10 +67,10 @@ def test_the_scenario_jobs_native_runs_are_the_fmpy_masters_bit_for_bit(fmu_dir:
 def test_a_failing_native_run_is_an_fmu_error_naming_the_run(fmu_dir: Path) -> None:
     from dataclasses import replace
 
-    from heli2dof.config import load, runs
-    from heli2dof.cosim import CoSimulation
-    from heli2dof.fmu import FmuError
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.spec.config import load, runs
+    from heli2dof.masters.cosim import CoSimulation
+    from heli2dof.fmi.errors import FmuError
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
 
     spec = next(s for s in runs(load([DEFAULT_SCENARIOS]), ["S1"], ["srasmc"], False, None))
     bad = replace(spec, variant="diverging", plant={**spec.plant, "Jp": -1.0})
@@ -80,7 +80,7 @@ def test_a_failing_native_run_is_an_fmu_error_naming_the_run(fmu_dir: Path) -> N
 
 def profile(fmu_dir: Path, *args: str) -> subprocess.CompletedProcess[str]:
     exe = ROOT / "target" / "release" / "heli-cosim"
-    return subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/scenarios.toml"),
+    return subprocess.run([str(exe), "--fmu-dir", str(fmu_dir), "--scenario-file", str(ROOT / "python/heli2dof/spec/scenarios.toml"),
                            "profile", *args], capture_output=True, text=True, timeout=120)
 
 

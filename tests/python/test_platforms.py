@@ -18,10 +18,10 @@ from typing import Any, Iterator
 import numpy as np
 import pytest
 
-from heli2dof import host as hostmod
-from heli2dof.config import load, runs
-from heli2dof.host import Fmu, Host, closed_loop_script, real, rows, unreal
-from heli2dof.scenarios import DEFAULT_SCENARIOS
+from heli2dof.fmi import host as hostmod
+from heli2dof.spec.config import load, runs
+from heli2dof.fmi.host import Fmu, Host, closed_loop_script, real, rows, unreal
+from heli2dof.spec.config import DEFAULT_SCENARIOS
 
 # About 120 s on 2 cores: started first (conftest.py).
 pytestmark = pytest.mark.long(120)

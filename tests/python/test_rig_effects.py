@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from fmi2_abi import ERROR, OK, Fmu, Instance
 
-from heli2dof.output import read_csv
+from heli2dof.cmdline.output import read_csv
 
 # About 150 s on 2 cores: started first (conftest.py).
 pytestmark = pytest.mark.long(150)
@@ -408,9 +408,9 @@ def test_sampled_controller_is_the_same_through_model_exchange_and_cosimulation(
     accuracy (RK4 at 1 ms against LSODA at rtol 1e-8), under the parameter variation of S3."""
     from dataclasses import replace
 
-    from heli2dof.config import load, runs
-    from heli2dof.cosim import simulate
-    from heli2dof.memaster import simulate_me
+    from heli2dof.spec.config import load, runs
+    from heli2dof.masters.cosim import simulate
+    from heli2dof.masters.memaster import simulate_me
 
     data = load([Path(__file__).parents[2] / "python" / "heli2dof" / "scenarios.toml"])
     base = runs(data, ["S3"], ["srasmc"], False)[0]

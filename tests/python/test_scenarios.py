@@ -12,7 +12,7 @@ from typing import Callable
 import numpy as np
 import pytest
 from conftest import run_scenarios
-from heli2dof.metrics import total_variation, worst
+from heli2dof.scenarios.metrics import total_variation, worst
 
 # About 180 s on 2 cores: started first (conftest.py).
 pytestmark = pytest.mark.long(180)
@@ -281,7 +281,7 @@ def test_rig_preset_runs_bit_identically_through_fmi3(tmp_path: Path, fmu_dir: P
         assert (tmp_path / f"S1_laboratory_rig_{law}.csv").read_bytes() == (results / f"S1_laboratory_rig_{law}.csv").read_bytes()
     assert json.loads((tmp_path / "metrics.json").read_text())["rig_thresholds"] == []
     # Model Exchange leaves the rig variants out rather than failing on them.
-    from heli2dof.scenarios import parse_args, prepare
+    from heli2dof.scenarios.job import parse_args, prepare
 
     _, specs = prepare(parse_args(["--interface", "me", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path / "me")]))
     variants = {s.variant for s in specs}
@@ -291,8 +291,8 @@ def test_rig_preset_runs_bit_identically_through_fmi3(tmp_path: Path, fmu_dir: P
 
 
 def test_work_split_with_a_forked_child_comes_back_in_order_and_its_failures_are_raised_here(tmp_path: Path) -> None:
-    from heli2dof.twoway import split_map
-    from heli2dof.writer import draw_all
+    from heli2dof.masters.twoway import split_map
+    from heli2dof.scenarios.writer import draw_all
 
     assert split_map(lambda x: (x, os.getpid()), []) == []
     got = split_map(lambda x: (x * x, os.getpid()), list(range(7)))

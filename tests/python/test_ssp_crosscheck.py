@@ -14,8 +14,9 @@ import pytest
 from fmpy.cross_check.validate_vendor_repo import validate_test_fmu
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
-from heli2dof import crosscheck, sspmaster
-from heli2dof.output import read_csv
+from heli2dof.scenarios import crosscheck
+from heli2dof.masters import sspmaster
+from heli2dof.cmdline.output import read_csv
 
 SIGNALS = ["theta", "psi", "dtheta", "dpsi", "Vp", "Vy", "d_theta", "d_psi"]
 
@@ -166,7 +167,7 @@ def test_the_cross_check_set_is_recorded_once_per_build_of_the_fmus(results: Pat
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     """The set depends on the two FMUs alone: the first job records it, the next ones copy it, to
     the byte what a job records; other FMU bytes are another set."""
-    from heli2dof.output import Staging
+    from heli2dof.cmdline.output import Staging
 
     recorded: list[Path] = []
     record = crosscheck.record

@@ -18,13 +18,13 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from heli2dof.scenarios import DEFAULT_SCENARIOS
+from heli2dof.spec.config import DEFAULT_SCENARIOS
 from heli2dof.study.cli import SHIPPED, main
 from heli2dof.study.design import run_for, samples
 from heli2dof.study.engines import METRIC_COLUMNS, open_engine
 from heli2dof.study.execute import FmuShipment, Plan, connect, execute, fmu_hash, read_fmus, start_out
 from heli2dof.study.spec import load_spec
-from heli2dof.validate import Catalogue
+from heli2dof.spec.validate import Catalogue
 
 # About 240 s on 2 cores: started first (conftest.py).
 pytestmark = pytest.mark.long(240)
@@ -283,7 +283,7 @@ def test_native_metrics_are_the_reports_metrics(results: Path, fmu_dir: Path) ->
     """The study's criterion is the report's: max error after the move of S1-S4 as metrics.json has it."""
     report = {m["run"]: m for m in json.loads((results / "metrics.json").read_text())["runs"]}
     eng = open_engine("native", fmu_dir)
-    from heli2dof.config import load, runs as scenario_runs
+    from heli2dof.spec.config import load, runs as scenario_runs
 
     specs = [s for s in scenario_runs(load([DEFAULT_SCENARIOS]), None, None, False)]
     rows = eng.run_chunk([{"law": s.law, "step": s.step, "stop_time": s.stop_time, "plant": s.plant,

@@ -242,9 +242,9 @@ def test_the_paper_layout_holds_every_bounded_run_and_marks_only_a_diverging_one
     or an angle beyond 10 rad) leaves them, marked where it does."""
     import numpy as np
 
-    from heli2dof.config import RunSpec
-    from heli2dof.cosim import RunResult
-    from heli2dof.figures import scenario_figure
+    from heli2dof.spec.config import RunSpec
+    from heli2dof.masters.cosim import RunResult
+    from heli2dof.scenarios.figures import scenario_figure
 
     t = np.linspace(0.0, 10.0, 1001)
     tau = np.clip(t, 0.0, 1.0)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from heli2dof.fmu import Slave
-from heli2dof.fmu3 import Slave3
+from heli2dof.fmi.fmi2 import Slave
+from heli2dof.fmi.fmi3 import Slave3
 
 
 def copy_fmu(src: Path, dst: Path, keep: bool = True, extra: dict[str, str] | None = None) -> Path:

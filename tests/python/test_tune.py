@@ -138,10 +138,10 @@ def test_the_chosen_design_is_the_smoothest_meeting_the_bound_else_the_knee_or_t
         tmp_path: Path, fmu_dir: Path) -> None:
     import dataclasses
 
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
     from heli2dof.tune.results import Row, choose
     from heli2dof.tune.spec import load_spec
-    from heli2dof.validate import Catalogue
+    from heli2dof.spec.validate import Catalogue
 
     cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
     spec = load_spec(small_spec(tmp_path), cat, DEFAULT_SCENARIOS)[0]
@@ -311,10 +311,10 @@ def test_resuming_a_finished_tuning_writes_its_verification_again(tuned: Path, t
 
 @pytest.mark.parametrize("law,variant", [("srasmc", "laboratory_rig_tuned"), ("smc", "laboratory_rig_tuned_smc")])
 def test_the_tuned_variant_runs_in_every_route(tuned: Path, fmu_dir: Path, law: str, variant: str) -> None:
-    from heli2dof import sspmaster
-    from heli2dof.config import load, runs
-    from heli2dof.cosim import simulate, simulate_native
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.masters import sspmaster
+    from heli2dof.spec.config import load, runs
+    from heli2dof.masters.cosim import simulate, simulate_native
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
 
     import heli2dof_native
 
@@ -349,10 +349,10 @@ def test_the_bandwidth_figure_tells_every_condition_apart(tuned: Path, fmu_dir: 
     import warnings
 
     import matplotlib.pyplot as plt
-    from heli2dof.scenarios import DEFAULT_SCENARIOS
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
     from heli2dof.tune import bounds
     from heli2dof.tune.spec import load_spec
-    from heli2dof.validate import Catalogue
+    from heli2dof.spec.validate import Catalogue
     from test_study_figures import texts_outside
 
     specs = load_spec(tuned.parent / "small.toml", Catalogue.load(fmu_dir / "Heli2DofPlant.fmu",

@@ -1418,7 +1418,7 @@ fn bench(reps: u32) -> Res {
     let instr = st.run("callgrind instruction counts", instructions_per_step)?;
     let callpath = st.run(
         "the plant's FMI call path against a C floor (callgrind per function)",
-        || bench_output(python(&["-m", "heli2dof.callpath", "--reps", &reps]).current_dir(root())),
+        || bench_output(python(&["-m", "heli2dof.bench.callpath", "--reps", &reps]).current_dir(root())),
     )?;
     let studies = st.run(
         "study throughput on Dask (native, fmpy) and the 10 000-sample Monte Carlo",
@@ -1429,7 +1429,7 @@ fn bench(reps: u32) -> Res {
         || {
             let msrv_linux = msrv::build(msrv::LINUX, None)?;
             bench_output(
-                python(&["-m", "heli2dof.hostbench", "--reps", &reps, "--msrv-linux"])
+                python(&["-m", "heli2dof.bench.hostbench", "--reps", &reps, "--msrv-linux"])
                     .arg(msrv_linux)
                     .current_dir(root()),
             )
@@ -1544,7 +1544,7 @@ fn bench(reps: u32) -> Res {
         two / fmpy2
     ));
     md.push_str(
-        "\n## The plant's FMI call path against a C floor (python -m heli2dof.callpath)\n\n",
+        "\n## The plant's FMI call path against a C floor (python -m heli2dof.bench.callpath)\n\n",
     );
     md.extend(
         callpath

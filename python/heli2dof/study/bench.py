@@ -15,8 +15,8 @@ from typing import Any
 
 
 def s1_runs(n: int) -> list[dict[str, Any]]:
-    from ..config import load, runs
-    from ..scenarios import DEFAULT_SCENARIOS
+    from ..spec.config import load, runs
+    from ..spec.config import DEFAULT_SCENARIOS
 
     specs = [s for s in runs(load([DEFAULT_SCENARIOS]), ["S1"], None, False)]
     return [{"law": s.law, "step": s.step, "stop_time": s.stop_time, "plant": s.plant,

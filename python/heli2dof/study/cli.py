@@ -19,7 +19,7 @@ SHIPPED = Path(__file__).resolve().parent.parent / "studies"
 
 
 def parser(prog: str) -> argparse.ArgumentParser:
-    from ..scenarios import OneLineParser
+    from ..cmdline.args import OneLineParser
 
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="study spec (TOML), or a shipped study: " + ", ".join(sorted(x.stem for x in SHIPPED.glob("*.toml"))))
@@ -49,7 +49,7 @@ def add_fmu_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def check_cluster_arguments(args: argparse.Namespace, what: str) -> None:
-    from ..validate import UsageError
+    from ..spec.validate import UsageError
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be >= 1")
@@ -60,7 +60,7 @@ def check_cluster_arguments(args: argparse.Namespace, what: str) -> None:
 
 
 def resolve_spec(text: str) -> Path:
-    from ..validate import shipped_spec
+    from ..spec.validate import shipped_spec
 
     return shipped_spec(text, SHIPPED, "study")
 
@@ -72,8 +72,8 @@ def stage(t0: float, text: str) -> None:
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
     args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
-    from ..scenarios import DEFAULT_SCENARIOS
-    from ..validate import Catalogue, UsageError
+    from ..spec.config import DEFAULT_SCENARIOS
+    from ..spec.validate import Catalogue, UsageError
 
     t0 = time.perf_counter()
     show = not args.no_progress
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof study") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from ..signals import INTERRUPTED, terminate_as_interrupt
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
     from .execute import ChunkFailed, execute, start_out
     from .report import write_report
 

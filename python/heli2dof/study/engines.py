@@ -15,8 +15,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..cosim import CONTROLLER_ID, MEASURED, PLANT_ID, SENSORS, time_grid
-from ..metrics import BOUND_ANGLE, hf_rms, settling_time
+from ..masters.cosim import CONTROLLER_ID, MEASURED, PLANT_ID, SENSORS, time_grid
+from ..scenarios.metrics import BOUND_ANGLE, hf_rms, settling_time
 
 ENGINES = ("native", "fmpy")
 METRIC_COLUMNS = (
@@ -85,7 +85,7 @@ class FmpyEngine:
         self._open()
 
     def _open(self) -> None:
-        from ..fmu import Slave
+        from ..fmi.fmi2 import Slave
 
         self.plant = Slave(self.paths[0], "plant")
         self.ctrl = Slave(self.paths[1], "controller")
@@ -104,7 +104,7 @@ class FmpyEngine:
         self._open()
 
     def run_chunk(self, runs: list[dict[str, Any]], hf: bool = False) -> list[Row]:
-        from ..fmu import FmuError
+        from ..fmi.errors import FmuError
 
         out: list[Row] = []
         for run in runs:

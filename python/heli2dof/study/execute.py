@@ -26,7 +26,7 @@ from typing import Any, Callable
 import numpy as np
 from distributed import WorkerPlugin
 
-from ..validate import UsageError, check_fmu, check_writable_dir
+from ..spec.validate import UsageError, check_fmu, check_writable_dir
 from .design import Samples, radius, run_for
 from .engines import METRIC_COLUMNS, Engine, open_engine
 from .spec import Spec

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..config import LAWS, RunSpec, load, runs
-from ..validate import Catalogue, UsageError, check_data, check_run, nearest, read_spec
-from ..validate import spec_count as _count
-from ..validate import spec_number as _num
-from ..validate import spec_table as _keys
+from ..spec.config import LAWS, RunSpec, load, runs
+from ..spec.validate import Catalogue, UsageError, check_data, check_run, nearest, read_spec
+from ..spec.validate import spec_count as _count
+from ..spec.validate import spec_number as _num
+from ..spec.validate import spec_table as _keys
 
 DESIGNS = ("grid", "random", "lhs", "sobol", "saltelli")
 DISTRIBUTIONS = ("uniform", "loguniform", "triangular", "normal")
@@ -211,7 +211,7 @@ def _quantity(where: str, q: Any, base: RunSpec, cat: Catalogue) -> Quantity:
     # Both ends of the range must be values the FMU accepts (samples of a normal may still fall
     # outside: they become rows with the FMU's refusal, as on a real import).
     if dist != "normal":
-        from ..validate import check_value
+        from ..spec.validate import check_value
         for p in params:
             var = cat.variable(p, fmu, p)
             for end in (low, high):

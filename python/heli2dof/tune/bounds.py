@@ -272,7 +272,7 @@ def figure(specs: tuple[TuneSpec, ...], sweeps: dict[str, tuple[dict[str, Any], 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..figures import write_png
+    from ..scenarios.figures import write_png
 
     shown = [s for s in specs if s.law in sweeps]
     fig = plt.figure(figsize=(6.4 * len(shown), 6.4), layout="constrained")

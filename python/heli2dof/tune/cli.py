@@ -28,7 +28,7 @@ FORMAT = 2  # 2: one study per law in the journal
 
 
 def parser(prog: str) -> argparse.ArgumentParser:
-    from ..scenarios import OneLineParser
+    from ..cmdline.args import OneLineParser
 
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="tuning spec (TOML), or a shipped tuning: " + ", ".join(sorted(x.stem for x in SHIPPED.glob("*.toml"))))
@@ -43,7 +43,7 @@ def parser(prog: str) -> argparse.ArgumentParser:
 
 
 def resolve_spec(text: str) -> Path:
-    from ..validate import shipped_spec
+    from ..spec.validate import shipped_spec
 
     return shipped_spec(text, SHIPPED, "tuning")
 
@@ -62,7 +62,7 @@ def manifest(specs: tuple[Any, ...], fmu_sha: str) -> dict[str, Any]:
 
 def prepare_out(out: Path, man: dict[str, Any], resume: bool) -> None:
     """Check --out against --resume before any work, writing nothing."""
-    from ..validate import UsageError, check_writable_dir
+    from ..spec.validate import UsageError, check_writable_dir
     from .optimize import JOURNAL
 
     path = out / MANIFEST
@@ -163,8 +163,8 @@ def _what_bounds(specs: tuple[Any, ...], rows_by: dict[str, list[Any]], out: Pat
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
     args = parser(prog).parse_args(list(sys.argv[1:] if argv is None else argv))
-    from ..scenarios import DEFAULT_SCENARIOS
-    from ..validate import Catalogue, UsageError
+    from ..spec.config import DEFAULT_SCENARIOS
+    from ..spec.validate import Catalogue, UsageError
 
     t0 = time.perf_counter()
     cluster = None
@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from ..signals import INTERRUPTED, terminate_as_interrupt
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
     from .report import write_report
     from .results import pareto_figure, write_design, write_trials
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import load
+from ..spec.config import load
 from .spec import TuneSpec
 from .optimize import score_of
 from .trials import Score, controller_values
@@ -218,7 +218,7 @@ def pareto_figure(specs: tuple[TuneSpec, ...], rows_by: dict[str, list[Row]], re
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..figures import write_png
+    from ..scenarios.figures import write_png
 
     fig, ax = plt.subplots(figsize=(10.5, 5.6))
     bad = [r for rs in rows_by.values() for r in rs if not r.feasible and r.diverged == 0]

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..config import LAWS, RunSpec, runs
-from ..validate import Catalogue, UsageError, check_run, check_value, nearest, read_spec
-from ..validate import spec_count as _count
-from ..validate import spec_number as _num
-from ..validate import spec_table as _keys
+from ..spec.config import LAWS, RunSpec, runs
+from ..spec.validate import Catalogue, UsageError, check_run, check_value, nearest, read_spec
+from ..spec.validate import spec_count as _count
+from ..spec.validate import spec_number as _num
+from ..spec.validate import spec_table as _keys
 from ..study.spec import scenario_files
 
 TOP_KEYS = ("title", "law", "laws", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",

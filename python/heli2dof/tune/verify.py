@@ -59,10 +59,10 @@ def comparison_figures(spec: TuneSpec, out: Path, fmu_dir: Path, vdir: Path) -> 
     variant (the rig), through the native runner (held bit for bit to the fmpy master)."""
     import heli2dof_native
 
-    from ..config import load, runs
-    from ..cosim import simulate_native
-    from ..figures import comparison_figure
-    from ..scenarios import DEFAULT_SCENARIOS
+    from ..spec.config import load, runs
+    from ..masters.cosim import simulate_native
+    from ..scenarios.figures import comparison_figure
+    from ..spec.config import DEFAULT_SCENARIOS
 
     data = load([DEFAULT_SCENARIOS, *spec.scenario_files[1:], out / TUNED])
     engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
@@ -87,10 +87,10 @@ def rig_thresholds(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[st
     before the bound is missed), for the paper's gains and for the tuned settings."""
     import heli2dof_native
 
-    from .. import rig
-    from ..config import load, runs
-    from ..cosim import simulate_native
-    from ..scenarios import DEFAULT_SCENARIOS
+    from ..scenarios import rig_report
+    from ..spec.config import load, runs
+    from ..masters.cosim import simulate_native
+    from ..spec.config import DEFAULT_SCENARIOS
 
     data = load([DEFAULT_SCENARIOS, *spec.scenario_files[1:], out / TUNED])
     tuned = spec.paper_plant_tuned
@@ -99,11 +99,11 @@ def rig_thresholds(spec: TuneSpec, out: Path, fmu_dir: Path, stage: Callable[[st
     sim = lambda r: simulate_native(r, engine)  # noqa: E731
     quiet = lambda _text: None  # noqa: E731
     rows = []
-    for sw in rig.SWEEPS:
+    for sw in rig_report.SWEEPS:
         for label, v in (("paper", ""), ("tuned", tuned)):
             if v in by:
                 stage(f"verification: the S1 threshold of {sw.name}, {spec.law.upper()}, {label} settings")
-                t = rig.threshold(sw, by[v], sim, quiet)
+                t = rig_report.threshold(sw, by[v], sim, quiet)
                 rows.append({"sweep": sw.name, "what": sw.what, "unit": sw.unit, "settings": label,
                              "largest_pass": t.largest_pass, "smallest_fail": t.smallest_fail})
     return rows

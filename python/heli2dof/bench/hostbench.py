@@ -2,7 +2,7 @@
 the FMUs (current Rust), the same crates built for Linux by Rust 1.63 (the Windows build's
 compiler, to tell the compiler's share from the platform's), and the Windows DLL under wine.
 
-    python -m heli2dof.hostbench --fmu-dir target/fmu [--msrv-linux DIR] [--reps 7]
+    python -m heli2dof.bench.hostbench --fmu-dir target/fmu [--msrv-linux DIR] [--reps 7]
 
 Prints one `key=value` line per figure and a Markdown table (for BENCHMARKS.md).
 """
@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .host import Fmu, Host, build, real
+from ..fmi.host import Fmu, Host, build, real
 
 STEPS = 200_000
 H = 1e-3
@@ -68,7 +68,7 @@ def instructions(host: Host, lines: list[str], work: Path) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="heli2dof.hostbench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="heli2dof.bench.hostbench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu-dir", type=Path, default=Path("target/fmu"))
     ap.add_argument("--msrv-linux", type=Path, help="folder with the Rust 1.63 Linux build (libheli2dof*.so)")
     ap.add_argument("--reps", type=int, default=7)

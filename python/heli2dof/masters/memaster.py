@@ -18,10 +18,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .config import RunSpec
-from .cosim import (AUXILIARY, CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, SENSORS, RunResult, configure_plant,
-                    controller_params, time_grid)
-from .fmu import FmuError, open_instance
+from ..spec.config import RunSpec
+from .cosim import AUXILIARY, CONTROLLER_ID, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, PLANT_ID, SENSORS, RunResult, configure_plant, controller_params, time_grid
+from ..fmi.errors import FmuError
+from ..fmi.fmi2 import open_instance
 
 DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 # A state event inside this distance of the previous one is one event seen twice.

@@ -34,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import host as hostmod
-from .config import RunSpec
-from .cosim import CONTROLLER_ID, PLANT_ID, RunResult, simulate
-from .fmu import Slave
-from .output import Staging, read_csv, write_csv
+from ..fmi import host as hostmod
+from ..spec.config import RunSpec
+from ..masters.cosim import CONTROLLER_ID, PLANT_ID, RunResult, simulate
+from ..fmi.fmi2 import Slave
+from ..cmdline.output import Staging, read_csv, write_csv
 
 TOOL = "heli2dof-fmus"
 STOP_TIME = 1.0

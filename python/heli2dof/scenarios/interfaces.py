@@ -15,10 +15,10 @@ from typing import Callable
 
 import numpy as np
 
-from .config import RunSpec
-from .cosim import RunResult, simulate
-from .memaster import Solver, simulate_me
-from .twoway import split_map
+from ..spec.config import RunSpec
+from ..masters.cosim import RunResult, simulate
+from ..masters.memaster import Solver, simulate_me
+from ..masters.twoway import split_map
 
 SIGNALS = ("theta", "psi", "Vp", "Vy")
 FINE_STEP_FACTOR = 4

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .config import RunSpec
+from ..spec.config import RunSpec
 from .metrics import total_variation, worst
 
 SETTLING_CLAIM_S = 0.8

@@ -10,6 +10,10 @@ from typing import Any
 
 from .validate import TABLE_KEYS, Catalogue, UsageError, nearest
 
+# The paper's scenarios, and the variants the report compares them with; every command starts
+# from it.
+DEFAULT_SCENARIOS = Path(__file__).resolve().parent / "scenarios.toml"
+
 LAWS = ("srasmc", "smc")
 
 

@@ -23,12 +23,8 @@ from fmpy.fmi2 import (
 from fmpy import calloc, free  # type: ignore[attr-defined]
 from fmpy.logging import addLoggerProxy
 
+from .errors import FmuError
 from .unpack import load_unpacked
-
-
-class FmuError(RuntimeError):
-    """An FMI call failed; the message says which FMU, which call, at what time, and what the
-    FMU logged."""
 
 
 def _route_log(env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
@@ -219,7 +215,7 @@ class Slave:
 def open_instance(fmu_dir: Path, model_id: str, name: str, fmi: int = 2, model_exchange: bool = False) -> Any:
     """An instance of `model_id` from `fmu_dir` (FMI 2.0) or `fmu_dir/fmi3` (FMI 3.0)."""
     if fmi == 3:
-        from .fmu3 import Slave3
+        from .fmi3 import Slave3
 
         return Slave3(fmu_dir / "fmi3" / f"{model_id}.fmu", name, model_exchange=model_exchange)
     return Slave(fmu_dir / f"{model_id}.fmu", name, model_exchange=model_exchange)

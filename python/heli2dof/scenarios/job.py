@@ -12,42 +12,13 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 # Only the standard library at import time: `--help` must answer at once, even before set-up.
+from ..cmdline.args import OneLineParser, glue_values, number
+from ..spec.config import DEFAULT_SCENARIOS
 
-DEFAULT_SCENARIOS = Path(__file__).resolve().parent / "scenarios.toml"
 CSV_MODES = ("decimated", "full", "none")
-# Options taking a value that may look like a negative number ("--step -1e-3"): argparse would
-# take "-1e-3" for an option and hide the real problem, so such values are glued to their option.
-VALUE_OPTIONS = ("--step", "--stop-time", "--set")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line naming the argument (and exit 2)."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: {message} (see --help)\n")
-
-
-def glue_values(argv: list[str]) -> list[str]:
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        if argv[i] in VALUE_OPTIONS and i + 1 < len(argv) and argv[i + 1].startswith("-"):
-            out.append(f"{argv[i]}={argv[i + 1]}")
-            i += 2
-        else:
-            out.append(argv[i])
-            i += 1
-    return out
-
-
-def number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
 def parser(prog: str = "heli2dof scenarios") -> OneLineParser:
@@ -195,7 +166,7 @@ def check_job_fmus(args: argparse.Namespace) -> None:
     is always needed (the model descriptions checked against, the SSP and the cross-check set are
     FMI 2.0); the FMI 3.0 pair only for --fmi 3, else for the interface table's FMI 3.0 rows,
     which a folder without them leaves out (and the report says so)."""
-    from .validate import UsageError, check_fmu
+    from ..spec.validate import UsageError, check_fmu
 
     if not args.fmu_dir.is_dir():
         raise UsageError(f"--fmu-dir {args.fmu_dir}: not found, no such folder (build the FMUs with `cargo xtask fmus`)")
@@ -209,8 +180,8 @@ def check_job_fmus(args: argparse.Namespace) -> None:
 
 def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
     """The layered scenario data and the runs, every name and value checked (UsageError)."""
-    from .config import apply_overrides, load, runs
-    from .validate import Catalogue, UsageError, check_data, check_run, check_writable_dir, choose
+    from ..spec.config import apply_overrides, load, runs
+    from ..spec.validate import Catalogue, UsageError, check_data, check_run, check_writable_dir, choose
 
     check_job_fmus(args)
     check_writable_dir("--out", args.out)
@@ -257,7 +228,7 @@ def prepare(args: argparse.Namespace) -> tuple[dict[str, Any], list[Any]]:
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int:
     args = parse_args(argv, prog)
-    from .validate import UsageError
+    from ..spec.validate import UsageError
 
     try:
         data, specs = prepare(args)
@@ -265,12 +236,12 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
 
-    from .cosim import CoSimulation
-    from .fmu import FmuError
-    from .memaster import simulate_me
-    from .output import Staging
+    from ..masters.cosim import CoSimulation
+    from ..fmi.errors import FmuError
+    from ..masters.memaster import simulate_me
+    from ..cmdline.output import Staging
     from .report import Job
-    from .signals import INTERRUPTED, terminate_as_interrupt
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
     from .writer import write_outputs
 
     progress = Progress(not args.no_progress)
@@ -309,7 +280,3 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
     print(f"wrote {len(results)} runs to {args.out}/ in {time.time() - progress.t0:.1f} s")
     print((args.out / "claims.txt").read_text())
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main(prog="heli2dof.scenarios"))

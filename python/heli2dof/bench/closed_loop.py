@@ -9,9 +9,9 @@ import statistics
 import time
 from pathlib import Path
 
-from .config import load, runs
-from .cosim import simulate
-from .scenarios import DEFAULT_SCENARIOS
+from ..spec.config import load, runs
+from ..masters.cosim import simulate
+from ..spec.config import DEFAULT_SCENARIOS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,6 +31,3 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fmpy_suite_ms_all {' '.join(f'{t:.1f}' for t in times)}")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -15,8 +15,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .config import RunSpec
-from .fmu import FmuError, open_instance
+from ..spec.config import RunSpec
+from ..fmi.errors import FmuError
+from ..fmi.fmi2 import open_instance
 
 PLANT_ID = "Heli2DofPlant"
 CONTROLLER_ID = "Heli2DofController"

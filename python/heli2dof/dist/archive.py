@@ -21,9 +21,9 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-from .validate import UsageError, check_fmu, check_writable_dir
+from ..spec.validate import UsageError, check_fmu, check_writable_dir
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 FMUS = ("Heli2DofPlant", "Heli2DofController")
 # The oldest glibc the Linux binaries may need (xtask's GLIBC_BASELINE builds for it).
@@ -82,10 +82,10 @@ def fmu_entry(path: Path, standard: str) -> dict[str, object]:
 def gather(fmu_dir: Path, stage: Path) -> dict[str, Path]:
     """Every file of the archive, by its name in it: the FMUs as built, the SSPs and the
     cross-check set made from them (as the scenario job makes them), the docs."""
-    from . import crosscheck, ssp
-    from .config import load
-    from .output import Staging
-    from .scenarios import DEFAULT_SCENARIOS
+    from ..scenarios import crosscheck, ssp
+    from ..spec.config import load
+    from ..cmdline.output import Staging
+    from ..spec.config import DEFAULT_SCENARIOS
 
     files: dict[str, Path] = {}
     for fid in FMUS:
@@ -128,8 +128,8 @@ def write_archive(files: dict[str, Path], manifest: dict[str, object], out: Path
 
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof dist") -> int:
-    from .scenarios import OneLineParser
-    from .signals import INTERRUPTED, terminate_as_interrupt
+    from ..cmdline.args import OneLineParser
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
 
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", type=Path, default=Path("target/dist"), help="folder for the archive (default: target/dist)")
@@ -165,6 +165,3 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof dist") -> int:
           f"glibc {manifest['glibc_baseline']} and newer)")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main(prog="heli2dof.dist"))

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .cosim import RunResult  # noqa: E402
+from ..masters.cosim import RunResult  # noqa: E402
 
 import numpy as np  # noqa: E402
 

@@ -36,9 +36,10 @@ from fmpy import extract
 from fmpy.ssp.ssd import find_components, read_ssd, read_ssv
 
 from .cosim import time_grid
-from .fmu import FmuError, Slave
-from .output import write_csv
-from .validate import UsageError, check_archive, check_fmu, check_run, check_writable_file, nearest
+from ..fmi.errors import FmuError
+from ..fmi.fmi2 import Slave
+from ..cmdline.output import write_csv
+from ..spec.validate import UsageError, check_archive, check_fmu, check_run, check_writable_file, nearest
 
 COUPLINGS = ("ordered", "jacobi", "simultaneous")
 
@@ -242,7 +243,7 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
 
 
 def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
-    from .scenarios import OneLineParser, glue_values, number
+    from ..cmdline.args import OneLineParser, glue_values, number
 
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("ssp", type=Path, help="the .ssp file (e.g. results/HeliClosedLoop.ssp)")
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
     p.add_argument("--coupling", choices=COUPLINGS, default="ordered", help="ordered (default; OMSimulator's), jacobi (fmpy's) or simultaneous (Ecos's)")
     p.add_argument("--out", type=Path, required=True, help="CSV file to write")
     args = p.parse_args(glue_values(list(sys.argv[1:] if argv is None else argv)))
-    from .signals import INTERRUPTED, terminate_as_interrupt
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
 
     tmp = args.out.with_name(f".{args.out.name}.{os.getpid()}.tmp")
     try:
@@ -281,4 +282,4 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof ssp") -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(prog="heli2dof.sspmaster"))
+    raise SystemExit(main(prog="heli2dof.masters.sspmaster"))

@@ -17,8 +17,8 @@ from xml.sax.saxutils import quoteattr
 
 from fmpy import read_model_description
 
-from .config import runs
-from .cosim import CONTROLLER_ID, MEASURED, PLANT_ID, SENSORS
+from ..spec.config import runs
+from ..masters.cosim import CONTROLLER_ID, MEASURED, PLANT_ID, SENSORS
 
 NS = (
     'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '

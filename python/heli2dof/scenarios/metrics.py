@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .cosim import RunResult
+from ..masters.cosim import RunResult
 
 CHANNELS = (("theta", "theta_target", "Vp"), ("psi", "psi_target", "Vy"))
 HF_CUTOFF_HZ = 10.0  # above the closed loop's bandwidth: what is here is chattering or noise

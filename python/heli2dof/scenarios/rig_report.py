@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import claims as claims_mod
-from .config import RunSpec
-from .cosim import RunResult
+from ..spec.config import RunSpec
+from ..masters.cosim import RunResult
 from .metrics import run_metrics, total_variation, worst
 
 PRESET = "laboratory_rig"
@@ -125,7 +125,7 @@ def threshold(sw: Sweep, base: RunSpec, sim: Callable[[RunSpec], RunResult], sta
 def thresholds(base: dict[str, RunSpec], sim: Callable[[RunSpec], RunResult], stage: Callable[[str], None]) -> list[Threshold]:
     """Every sweep for every law whose S1 run is in `base` (law -> the paper's S1 spec), each
     run through `sim` (a job's Co-Simulation runner)."""
-    from .twoway import split_map
+    from ..masters.twoway import split_map
 
     # Each search is a chain of runs, independent of the others: two at a time.
     pairs = [(sw, law) for sw in SWEEPS for law in LAWS if law in base]

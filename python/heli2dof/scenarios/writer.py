@@ -9,11 +9,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import claims as claims_mod
-from . import crosscheck, figures, interfaces, report, rig, ssp
-from .cosim import AUXILIARY, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, SENSORS, CoSimulation, RunResult
+from . import crosscheck, figures, interfaces, report, rig_report, ssp
+from ..masters.cosim import AUXILIARY, CONTROLLER_OUT, ESTIMATES, FLAGS, MEASURED, SENSORS, CoSimulation, RunResult
 from .metrics import run_metrics, worst
-from .output import Staging, write_csv
-from .twoway import split_map
+from ..cmdline.output import Staging, write_csv
+from ..masters.twoway import split_map
 
 
 def csv_columns(r: RunResult, sensed: bool = False) -> list[str]:
@@ -102,7 +102,7 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
             r = by_key[key]
             jobs.append((f"estimates_{key[1] or 'as_printed'}", f"fig_estimates_{r.spec.name}.png",
                          lambda path, r=r: figures.estimates_figure(r, path)))
-    jobs += rig.figure_jobs(results, rig.rig_variants(data))
+    jobs += rig_report.figure_jobs(results, rig_report.rig_variants(data))
     draw_all([(name, st.path(name), draw) for _, name, draw in jobs], stage)
     return {key: name for key, name, _ in jobs}
 
@@ -127,11 +127,11 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     stage(f"metrics of {len(results)} runs")
     metrics = [run_metrics(r) for r in results]
     stage(f"CSVs ({csv_mode})")
-    rig_variants = rig.rig_variants(data)
+    rig_variants = rig_report.rig_variants(data)
     write_csvs(st, results, csv_mode, frozenset(rig_variants))
     figs = write_figures(st, results, data, stage)
     ran_rig = [v for v in rig_variants if any(r.spec.variant == v for r in results)]
-    summary = rig.summary_job(metrics, ran_rig) if ran_rig else None
+    summary = rig_report.summary_job(metrics, ran_rig) if ran_rig else None
     if summary is not None:
         key, name, draw = summary
         stage(f"figure: {name}")
@@ -139,8 +139,8 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
         figs[key] = name
     s1 = {r.spec.law: r.spec for r in results if not r.spec.variant and r.spec.scenario == "S1"}
     studies = thresholds and bool(ran_rig) and interface == "cs"
-    found = rig.thresholds(s1, cosim.run, stage) if studies else []
-    left_out = rig.leave_one_out(data, s1, cosim.run, stage) if studies and rig.PRESET in ran_rig else []
+    found = rig_report.thresholds(s1, cosim.run, stage) if studies else []
+    left_out = rig_report.leave_one_out(data, s1, cosim.run, stage) if studies and rig_report.PRESET in ran_rig else []
     main_metrics = {(m["scenario"], m["law"]): m for m in metrics if not m["variant"]}
     specs = [r.spec for r in results]
     main_specs = {(s.scenario, s.law): s for s in specs if not s.variant}
@@ -158,7 +158,7 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
         figures.interfaces_figure(curves, main_srasmc[0].spec.step, st.path("fig_interfaces.png"))
         figs["interfaces"] = "fig_interfaces.png"
     stage("claims, report, metrics.json")
-    rig_lines = rig.section(metrics, specs, ran_rig, rig_titles, found, figs,
+    rig_lines = rig_report.section(metrics, specs, ran_rig, rig_titles, found, figs,
                                                    lambda c: report.modified_note(job) + report.claims_table(c), left_out) if ran_rig else []
     st.path("report.md").write_text(report.render(specs, [m for m in metrics if m["variant"] not in rig_variants], claims, figs,
                                                   variant_titles, extra, interfaces.table(diffs, fmi3) if diffs else [], interface, fmi,

@@ -13,7 +13,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
-from .fmu import FmuError
+from .errors import FmuError
 from .unpack import load_unpacked
 
 

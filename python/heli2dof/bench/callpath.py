@@ -2,7 +2,7 @@
 instructions per exported function from callgrind (the primary measure: they do not drift),
 and wall-clock medians of interleaved rounds.
 
-    python -m heli2dof.callpath [--fmu-dir target/fmu] [--reps 5]
+    python -m heli2dof.bench.callpath [--fmu-dir target/fmu] [--reps 5]
 
 The floor (`cosim/benches/callpath.c`, gcc -O2) is classical RK4 of eq. (1) at the FMU's default
 setting (one RK4 step per 1-ms communication step), so it reaches the same accuracy: its final
@@ -24,10 +24,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .host import Fmu
-from .scenarios import OneLineParser
+from ..fmi.host import Fmu
+from ..cmdline.args import OneLineParser
 
-SOURCE = Path(__file__).resolve().parents[2] / "cosim" / "benches" / "callpath.c"
+SOURCE = Path(__file__).resolve().parents[3] / "cosim" / "benches" / "callpath.c"
 CALLS = 20_000
 TIMED = 400_000
 # The model's code inside an FMI function: its FmuModel hooks, and `Plant::rates`, the
@@ -108,12 +108,12 @@ def counts(exe: Path, args: list[str], env: dict[str, str], work: Path, function
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = OneLineParser(prog="heli2dof.callpath", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="heli2dof.bench.callpath", description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu-dir", type=Path, default=Path("target/fmu"))
     ap.add_argument("--reps", type=int, default=5)
     a = ap.parse_args(argv)
     if a.reps < 1:
-        print(f"heli2dof.callpath: --reps {a.reps}: must be at least 1", file=sys.stderr)
+        print(f"heli2dof.bench.callpath: --reps {a.reps}: must be at least 1", file=sys.stderr)
         return 2
     p2, p3 = Fmu(a.fmu_dir / "Heli2DofPlant.fmu"), Fmu(a.fmu_dir / "fmi3" / "Heli2DofPlant.fmu")
     env = {**os.environ, "CALLPATH_VRS": f"{p2.vr('Vp')} {p2.vr('Vy')} {p2.vr('theta_meas')}"}

@@ -1,0 +1,3 @@
+from .closed_loop import main
+
+raise SystemExit(main())

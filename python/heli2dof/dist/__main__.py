@@ -1,0 +1,3 @@
+from .archive import main
+
+raise SystemExit(main(prog="heli2dof.dist"))
