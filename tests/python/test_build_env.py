@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_the_runner_build_after_the_set_up_recompiles_no_pyo3() -> None:
     configs = sorted((ROOT / "target" / "maturin").glob("pyo3-config-*.txt"))
     assert len(configs) == 1, configs
-    # What xtask's cargo() sets for every cargo build (xtask/src/main.rs).
+    # What xtask's cargo() sets for every cargo build (xtask/src/proc.rs).
     env = {**os.environ, "PYO3_PYTHON": sys.executable, "PYO3_CONFIG_FILE": str(configs[0])}
     r = subprocess.run(["cargo", "build", "--release", "-p", "heli-cosim", "-p", "heli2dof-native", "--message-format", "json"],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
@@ -44,9 +44,9 @@ def test_the_readme_names_every_debian_package_xtask_installs() -> None:
     """The README's table of what the two commands install is the list xtask acts on: a
     package added to xtask and not to the table (or the reverse, for the ones it names as
     installed) fails here."""
-    main = (ROOT / "xtask" / "src" / "main.rs").read_text()
+    setup = (ROOT / "xtask" / "src" / "setup.rs").read_text()
     msrv = (ROOT / "xtask" / "src" / "msrv.rs").read_text()
-    pkgs = (rust_string_array(main, "DEBIAN_FOR_TESTS") + rust_string_array(msrv, "DEBIAN_PACKAGES")
+    pkgs = (rust_string_array(setup, "DEBIAN_FOR_TESTS") + rust_string_array(msrv, "DEBIAN_PACKAGES")
             + rust_string_array(msrv, "DEBIAN_ARM64_PACKAGES"))
     assert "libstd-rust-dev:arm64" in pkgs and "wine64" in pkgs
     readme = (ROOT / "README.md").read_text()
@@ -54,4 +54,4 @@ def test_the_readme_names_every_debian_package_xtask_installs() -> None:
     missing = [p for p in pkgs if f"`{p}`" not in table]
     assert missing == [], f"xtask installs {missing}, which the README's install table does not name"
     # Multiarch: the arm64 architecture is added before apt reads its index, and the README says so.
-    assert '"--add-architecture"' in main and "dpkg --add-architecture arm64" in table
+    assert '"--add-architecture"' in setup and "dpkg --add-architecture arm64" in table

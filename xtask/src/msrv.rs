@@ -12,7 +12,8 @@
 //! same sources and the same dependency requirements, except where
 //! `[workspace.metadata.msrv.dependencies]` in the root Cargo.toml says otherwise and why.
 
-use super::{Res, cargo, root, run};
+use crate::proc::{cargo, run};
+use crate::{Res, root};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 use std::process::Command;
