@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from fmpy import read_model_description
 
 # A run is held in memory; beyond this many communication points it would not fit or finish.
 MAX_POINTS = 10_000_000
@@ -81,6 +80,8 @@ def _bound(v: Any, key: str, default: float) -> float:
 
 def settable_variables(fmu: Path, component: str) -> dict[str, Variable]:
     """The variables of an FMU that a scenario may set: parameters, and inputs the master does not drive."""
+    from fmpy import read_model_description
+
     md = read_model_description(str(fmu), validate=False)
     out: dict[str, Variable] = {}
     for v in md.modelVariables:
@@ -93,6 +94,8 @@ def settable_variables(fmu: Path, component: str) -> dict[str, Variable]:
 
 
 def all_names(fmu: Path) -> list[str]:
+    from fmpy import read_model_description
+
     return [v.name for v in read_model_description(str(fmu), validate=False).modelVariables]
 
 
@@ -298,6 +301,9 @@ def check_archive(where: str, path: Path, kind: str, member: str, shown: str | N
 def check_fmu(where: str, path: Path, shown: str | None = None) -> None:
     """An FMU that a command will load: a sound archive with a model description that parses."""
     check_archive(where, path, "FMU", "modelDescription.xml", shown)
+    # fmpy at call time: the commands' `--help` answers before set-up, from the standard library.
+    from fmpy import read_model_description
+
     try:
         read_model_description(str(path), validate=False)
     except Exception as e:  # noqa: BLE001 - lxml's, fmpy's and the XML's own errors: all mean "not an FMU we can read"
