@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -211,19 +210,6 @@ def check_run(where: str, step: float, stop_time: float) -> None:
                          f"allowed: at most {MAX_POINTS:.0e} per run")
 
 
-def spec_number(where: str, v: Any) -> float:
-    """A finite number from a TOML spec (not a Boolean), or one line naming the key."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise UsageError(f"{where} = {v!r}: expected a finite number")
-    return float(v)
-
-
-def spec_count(where: str, v: Any, least: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < least:
-        raise UsageError(f"{where} = {v!r}: expected an integer >= {least}")
-    return v
-
-
 def read_spec(path: Path, what: str) -> dict[str, Any]:
     """A spec file's TOML (`what`: "study spec", "tuning spec"): a missing or malformed file is
     one UsageError line."""
@@ -242,28 +228,6 @@ def read_spec(path: Path, what: str) -> dict[str, Any]:
         raise UsageError(f"{what} {path}: not a text file (not UTF-8); expected TOML") from None
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{what} {path}: not valid TOML: {e}") from None
-
-
-def spec_table(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
-    """A TOML table whose keys are all among `allowed` (the nearest one named for a misspelling)."""
-    if not isinstance(table, dict):
-        raise UsageError(f"{where}: expected a table, got {table!r}")
-    for k in table:
-        if k not in allowed:
-            raise UsageError(f"{where}.{k}: unknown key{nearest(k, allowed)}; allowed: {', '.join(allowed)}")
-    return table
-
-
-def shipped_spec(text: str, folder: Path, what: str) -> Path:
-    """A spec path, or the name of one shipped in `folder` (`what`: "study", "tuning")."""
-    p = Path(text)
-    if p.is_file() or p.suffix == ".toml" or os.sep in text:
-        return p
-    shipped = folder / f"{text}.toml"
-    if shipped.is_file():
-        return shipped
-    names = sorted(x.stem for x in folder.glob("*.toml"))
-    raise UsageError(f"spec {text!r}: no such file, and not a shipped {what}{nearest(text, names)}; shipped: {', '.join(names)}")
 
 
 def check_archive(where: str, path: Path, kind: str, member: str, shown: str | None = None) -> None:

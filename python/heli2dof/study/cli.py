@@ -60,7 +60,7 @@ def check_cluster_arguments(args: argparse.Namespace, what: str) -> None:
 
 
 def resolve_spec(text: str) -> Path:
-    from ..spec.validate import shipped_spec
+    from ..spec.specfile import shipped_spec
 
     return shipped_spec(text, SHIPPED, "study")
 

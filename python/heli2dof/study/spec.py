@@ -9,16 +9,16 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..spec.config import LAWS, RunSpec, load, runs
-from ..spec.validate import Catalogue, UsageError, check_data, check_run, nearest, read_spec
-from ..spec.validate import spec_count as _count
-from ..spec.validate import spec_number as _num
-from ..spec.validate import spec_table as _keys
+from ..spec.config import LAWS, RunSpec
+from ..spec.specfile import scenario_files, variant_runs
+from ..spec.specfile import spec_count as _count
+from ..spec.specfile import spec_number as _num
+from ..spec.specfile import spec_table as _keys
+from ..spec.validate import Catalogue, UsageError, check_run, nearest, read_spec
 
 DESIGNS = ("grid", "random", "lhs", "sobol", "saltelli")
 DISTRIBUTIONS = ("uniform", "loguniform", "triangular", "normal")
@@ -226,26 +226,6 @@ def _quantity(where: str, q: Any, base: RunSpec, cat: Catalogue) -> Quantity:
     return Quantity(name, fmu, tuple(params), kind, dist, low, high, mode, mean, std, nominal, bases, unit)
 
 
-def scenario_files(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> tuple[list[Path], dict[str, Any]]:
-    """Our scenarios.toml and the spec's `scenario_file` (a path relative to the spec) layered on
-    it, checked against the FMUs: the files and what they hold."""
-    files = [builtin]
-    if "scenario_file" in d:
-        f = d["scenario_file"]
-        if not isinstance(f, str):
-            raise UsageError(f"scenario_file = {f!r}: expected a path")
-        p = (spec_path.parent / f).resolve()
-        if not p.is_file():
-            raise UsageError(f"scenario_file = {f!r}: no such file ({p})")
-        files.append(p)
-    try:
-        data = load(files)
-    except tomllib.TOMLDecodeError as e:
-        raise UsageError(f"scenario_file: {e}") from None
-    check_data(data, cat)
-    return files, data
-
-
 def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue) -> RunSpec:
     _, data = scenario_files(spec_path, d, builtin, cat)
     scen = d.get("scenario")
@@ -253,11 +233,7 @@ def _base_run(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue)
     if not isinstance(scen, str) or scen not in names:
         raise UsageError(f"scenario = {scen!r}: unknown{nearest(str(scen), names)}; allowed: {', '.join(names)}")
     variant = d.get("variant", "")
-    vnames = list(data.get("variant", {}))
-    if variant and variant not in vnames:
-        raise UsageError(f"variant = {variant!r}: unknown{nearest(str(variant), vnames)}; allowed: {', '.join(vnames)}")
-    found = [r for r in runs(data, [scen], None, bool(variant), [variant] if variant else None)
-             if r.variant == variant]
+    found = variant_runs(data, [scen], None, variant)
     if not found:
         raise UsageError(f"scenario {scen!r}{' variant ' + repr(variant) if variant else ''}: no run for any law")
     check_run(f"scenario {scen}: ", found[0].step, found[0].stop_time)

@@ -43,7 +43,7 @@ def parser(prog: str) -> argparse.ArgumentParser:
 
 
 def resolve_spec(text: str) -> Path:
-    from ..spec.validate import shipped_spec
+    from ..spec.specfile import shipped_spec
 
     return shipped_spec(text, SHIPPED, "tuning")
 

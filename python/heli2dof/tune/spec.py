@@ -13,12 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..spec.config import LAWS, RunSpec, runs
+from ..spec.config import LAWS, RunSpec
+from ..spec.specfile import scenario_files, variant_runs
+from ..spec.specfile import spec_count as _count
+from ..spec.specfile import spec_number as _num
+from ..spec.specfile import spec_table as _keys
 from ..spec.validate import Catalogue, UsageError, check_run, check_value, nearest, read_spec
-from ..spec.validate import spec_count as _count
-from ..spec.validate import spec_number as _num
-from ..spec.validate import spec_table as _keys
-from ..study.spec import scenario_files
 
 TOP_KEYS = ("title", "law", "laws", "scenarios", "variant", "scenario_file", "seed", "stop_time", "uncertainty", "parameter",
             "objectives", "constraints", "optimizer", "verify")
@@ -203,11 +203,7 @@ def _base_runs(spec_path: Path, d: dict[str, Any], builtin: Path, cat: Catalogue
         if s not in names:
             raise UsageError(f"scenarios: unknown scenario {s!r}{nearest(str(s), names)}; allowed: {', '.join(names)}")
     variant = d.get("variant", "")
-    vnames = list(data.get("variant", {}))
-    if not isinstance(variant, str) or (variant and variant not in vnames):
-        raise UsageError(f"variant = {variant!r}: unknown{nearest(str(variant), vnames)}; allowed: {', '.join(vnames)}")
-    found = [r for r in runs(data, list(scen), [law], bool(variant), [variant] if variant else None)
-             if r.variant == variant]
+    found = variant_runs(data, list(scen), [law], variant)
     got = [r.scenario for r in found]
     missing = [s for s in scen if s not in got]
     if missing:
