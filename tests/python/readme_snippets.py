@@ -1,8 +1,8 @@
-"""The README's code snippets by section, and how to run them exactly as printed, the way a user
-following the README runs them from the project root: in a scratch copy of that root (`scratch`),
-so that the suite never replaces a user's own `results/` or `target/demo*`. The README tests are
-split by section so that the suite's workers run them side by side; together they run every
-snippet (test_readme.py holds that), each file its sections' in order."""
+"""The code snippets of the README and the docs, and how to run them exactly as printed, the way
+a user following them runs them from the project root: in a scratch copy of that root
+(`scratch`), so that the suite never replaces a user's own `results/` or `target/demo*`. The
+snippet tests are split by document so that the suite's workers run them side by side; together
+they run every snippet (test_readme.py holds that), each file its documents' in order."""
 
 from __future__ import annotations
 
@@ -17,23 +17,26 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PIECES = re.compile(r"(^## [^\n]*$)|(^```(\w+)\n(.*?)^```)", re.S | re.M)
 RUNNABLE = ("sh", "python")
-# The sections another file runs (test_readme_studies.py, test_readme_tuning.py); the rest are
+# Every document with snippets, in the order a reader runs them: the README's default job first
+# (the later pages read its results/).
+DOCS = ("README.md", "docs/scenarios.md", "docs/using.md", "docs/interfaces.md", "docs/platforms.md",
+        "docs/rig-effects.md", "docs/studies.md", "docs/tuning.md")
+# The documents another file runs (test_readme_studies.py, test_readme_tuning.py); the rest are
 # test_readme.py's.
-APART = ("Studies", "Tuning")
+APART = ("docs/studies.md", "docs/tuning.md")
 
 
-def snippets(sections: tuple[str, ...] | None = None, apart: bool = False) -> list[tuple[str, str, str]]:
-    """(section, language, body) of every fenced snippet, in order: those of `sections`, or, with
-    `apart`, of every section not in APART."""
-    out, section = [], ""
-    for m in PIECES.finditer((ROOT / "README.md").read_text()):
-        if m.group(1):
-            section = m.group(1)[3:].strip()
+def snippets(docs: tuple[str, ...] | None = None, apart: bool = False) -> list[tuple[str, str, str]]:
+    """(document, language, body) of every fenced snippet, in order: those of `docs`, or, with
+    `apart`, of every document not in APART."""
+    out = []
+    for doc in DOCS:
+        chosen = (doc not in APART) if apart else (docs is None or doc in docs)
+        if not chosen:
             continue
-        lang, body = m.group(3), m.group(4)
-        chosen = (section not in APART) if apart else (sections is None or section in sections)
-        if chosen:
-            out.append((section, lang, body))
+        for m in PIECES.finditer((ROOT / doc).read_text()):
+            if m.group(2):
+                out.append((doc, m.group(3), m.group(4)))
     return out
 
 

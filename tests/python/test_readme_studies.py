@@ -1,4 +1,4 @@
-"""The README's Studies section, run exactly as printed (beside test_readme.py): the shipped
+"""docs/studies.md's snippets, run exactly as printed (beside test_readme.py): the shipped
 robustness map on the embedded cluster, its Python check, and the same study on a hand-started
 scheduler and workers on 127.0.0.1, stopped by process group at the end."""
 
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.long(60)
 
 def test_the_readme_studies_run_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
     project = scratch(tmp_path / "project")
-    pieces = snippets(("Studies",))
+    pieces = snippets(("docs/studies.md",))
     # The scheduler and the workers, in the background.
     assert sum(ln.split("  #")[0].strip().endswith("&") for _, _, body in pieces for ln in body.splitlines()) == 2
     assert run(pieces, project) >= 4

@@ -1,4 +1,4 @@
-"""The README's Tuning section, run exactly as printed (beside test_readme.py): the shipped
+"""docs/tuning.md's snippets, run exactly as printed (beside test_readme.py): the shipped
 tuning of both laws for the laboratory rig, with its verification."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.long(350)
 def test_the_readme_tuning_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
     project = scratch(tmp_path / "project")
     tune = project / "target" / "demo-tune"
-    assert run(snippets(("Tuning",)), project) >= 1
+    assert run(snippets(("docs/tuning.md",)), project) >= 1
     import pyarrow.parquet as pq
 
     laws = pq.read_table(tune / "trials.parquet").column("law").to_pylist()

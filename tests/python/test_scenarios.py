@@ -327,3 +327,13 @@ def test_work_split_with_a_forked_child_comes_back_in_order_and_its_failures_are
     assert sorted(p.read_text() for p in tmp_path.iterdir()) == [f"f{i}.png" for i in range(5)]
     # The child says its own stages; this process's list holds its own.
     assert stages == [f"figure {i}/5: f{i - 1}.png" for i in (range(1, 6, 2) if two else range(1, 6))]
+
+
+def test_the_readme_figure_is_what_the_default_job_draws(results: Path) -> None:
+    """The README shows docs/img/fig_S3.png as what `cargo xtask scenarios` draws: it must be the
+    job's own figure, byte for byte, so that a change of the model or the figures shows there too
+    (copy results/fig_S3.png over it when the job's figure changes for a reason)."""
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    assert "](docs/img/fig_S3.png)" in readme
+    shown = Path(__file__).resolve().parents[2] / "docs" / "img" / "fig_S3.png"
+    assert shown.read_bytes() == (results / "fig_S3.png").read_bytes()

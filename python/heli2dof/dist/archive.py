@@ -28,7 +28,8 @@ ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 FMUS = ("Heli2DofPlant", "Heli2DofController")
 # The oldest glibc the Linux binaries may need (xtask's GLIBC_BASELINE builds for it).
 GLIBC_BASELINE = (2, 17)
-DOCS = ("README.md", "BENCHMARKS.md", "docs/decisions.md", "docs/rig.md", "docs/studies.md", "docs/windows.md")
+# The README, BENCHMARKS.md and every page and figure of docs/, as in the repository.
+DOCS = ("README.md", "BENCHMARKS.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").rglob("*") if p.is_file()))
 
 
 def version() -> str:
