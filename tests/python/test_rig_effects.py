@@ -421,3 +421,30 @@ def test_sampled_controller_is_the_same_through_model_exchange_and_cosimulation(
     # Not trivially: the sampled loop differs from the continuous-time one by much more.
     cont = simulate_me(replace(base, stop_time=3.0), fmu_dir)
     assert np.max(np.abs(cont.columns["Vp"] - me.columns["Vp"])) > 100 * np.max(np.abs(cs.columns["Vp"] - me.columns["Vp"]))
+
+
+def test_the_shipped_pitch_stop_holds_a_move_past_it_in_closed_loop(tmp_path: Path, fmu_dir: Path, results: Path) -> None:
+    """`rig_pitch_stop` is never reached in S1..S4 (its runs are the paper's, and the report says
+    so). Asked for 0.7 rad, past the stop at 0.5585 rad, the same variant holds the beam on the
+    stop, where without it the beam goes to 0.7 rad: this fails if the stops stop acting."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "past"
+    r = subprocess.run([sys.executable, "-m", "heli2dof.scenarios", "--out", str(out), "--fmu-dir", str(fmu_dir),
+                        "--no-progress", "--scenarios", "S1", "--laws", "srasmc", "--variants", "rig_pitch_stop",
+                        "--set", "controller.theta_target=0.7", "--csv", "full", "--no-thresholds"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    def theta(name: str) -> np.ndarray:
+        header, rows = read_csv(out / f"{name}.csv")
+        return rows[:, header.index("theta")]
+
+    free, stopped = theta("S1_srasmc"), theta("S1_rig_pitch_stop_srasmc")
+    assert free.max() > 0.69
+    assert stopped.max() == pytest.approx(0.5585, abs=1e-12)
+    # It rests on the stop for most of the run, rather than touching it once.
+    assert np.mean(stopped >= 0.5585 - 1e-9) > 0.5
+    assert "rig_pitch_stop changes no run" not in (out / "report.md").read_text()
+    # In the default job the report says the stop is never reached, instead of crediting it.
+    assert "rig_pitch_stop changes no run here" in (results / "report.md").read_text()

@@ -397,3 +397,39 @@ def test_same_curves_names_the_first_identical_condition() -> None:
                                            ("no_dead_band", (0.5, 0.7)), ("no_stops", (0.5, math.inf)))
            for f, e in zip((0.5, 1.0), es)]
     assert same_curves(pts) == {"no_sensors": "no_lag", "no_dead_band": "no_lag"}
+
+
+def test_the_shipped_tuning_can_drive_the_estimates_to_the_projections_boundary(fmu_dir: Path) -> None:
+    """The shipped tuning's `projection` dimension acts: a candidate at the low end of its
+    `W_hat_radius` range keeps the estimates on that ball in the rig's S1 (where the paper's law
+    takes them thousands away), so switching the projection off changes the run. Fails if the
+    projection stops acting, or if the spec loses the radii that make it act."""
+    from dataclasses import replace
+
+    from heli2dof.masters.cosim import simulate
+    from heli2dof.spec.config import DEFAULT_SCENARIOS, RunSpec
+    from heli2dof.spec.validate import Catalogue
+    from heli2dof.tune.spec import load_spec
+    from heli2dof.tune.trials import candidate_runs, plant_samples
+
+    cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
+    shipped = Path(__file__).resolve().parents[2] / "python" / "heli2dof" / "tunings" / "laboratory_rig.toml"
+    spec = next(s for s in load_spec(shipped, cat, DEFAULT_SCENARIOS) if s.law == "srasmc")
+    params = {p.name: p for p in spec.params}
+    assert {"projection", "W_hat_radius", "g_hat_radius_fraction"} <= set(params)
+    radius = params["W_hat_radius"].low
+    values = {p.name: p.paper for p in spec.params}
+    values.update(projection=True, W_hat_radius=radius)
+    run = candidate_runs(spec, values, plant_samples(spec)[:1])[0]
+    base = RunSpec(scenario="S1", variant="laboratory_rig", law="srasmc", title="S1", step=run["step"],
+                   stop_time=run["stop_time"], plant=run["plant"], plant_scale=run["plant_scale"], controller=run["controller"])
+
+    def w_travel(spec_: RunSpec) -> float:
+        cols = simulate(spec_, fmu_dir, 2).columns
+        w = np.column_stack([cols[n] for n in cols if n.startswith("W_hat")])
+        return float(np.linalg.norm(w - w[0], axis=1).max())
+
+    on = w_travel(base)
+    assert 0.99 * radius <= on <= radius * (1 + 1e-12), on
+    off = w_travel(replace(base, controller={**base.controller, "projection": False}))
+    assert off > 100 * radius, off

@@ -231,6 +231,10 @@ def findings(by: dict[tuple[str, str, str], dict[str, Any]], variants: list[str]
         s1 = (by.get(("S1", v, "srasmc")), by.get(("S1", v, "smc")))
         if None in s3 or None in s1:
             continue
+        if inert_here(by, v):
+            lines.append(f"- **{v}**: changes no run of this job (every run equals the paper's to the bit: the effect "
+                         "is never reached), so it shows nothing either way.")
+            continue
         e_r, e_s = worst(s3[0], "max_error_after_move_pct"), worst(s3[1], "max_error_after_move_pct")
         h_r, h_s = hf(s1[0]), hf(s1[1])
         tv_r, tv_s = total_variation(s1[0]), total_variation(s1[1])
@@ -268,13 +272,21 @@ def findings(by: dict[tuple[str, str, str], dict[str, Any]], variants: list[str]
     return lines
 
 
+def inert_here(by: dict[tuple[str, str, str], dict[str, Any]], variant: str) -> bool:
+    """Whether every run of `variant` has the metrics of the paper's run it varies (both axes):
+    an effect that is never reached (a stop the beam never comes near) changes nothing."""
+    pairs = [(m, by.get((s, "", law))) for (s, v, law), m in by.items() if v == variant]
+    return bool(pairs) and all(p is not None and m["theta"] == p["theta"] and m["psi"] == p["psi"] for m, p in pairs)
+
+
 def in_short(by: dict[tuple[str, str, str], dict[str, Any]], variants: list[str], ts: list[Threshold]) -> list[str]:
     """The answer in three sentences, from the same criteria as the findings below."""
     robust: dict[bool, list[str]] = {True: [], False: []}
     smooth: dict[bool, list[str]] = {True: [], False: []}
+    inert = [v for v in variants if inert_here(by, v)]
     for v in variants:
         r3, s3, r1, s1 = (by.get(k) for k in (("S3", v, "srasmc"), ("S3", v, "smc"), ("S1", v, "srasmc"), ("S1", v, "smc")))
-        if None in (r3, s3, r1, s1):
+        if None in (r3, s3, r1, s1) or v in inert:
             continue
         robust[worst(r3, "max_error_after_move_pct") < worst(s3, "max_error_after_move_pct")].append(v)
         smooth[total_variation(r1) * claims_mod.CHATTER_RATIO <= total_variation(s1)].append(v)
@@ -286,6 +298,9 @@ def in_short(by: dict[tuple[str, str, str], dict[str, Any]], variants: list[str]
              f"{say(robust[True])}, and is lost with {say(robust[False])}.",
              f"Its smoothness edge (at least {claims_mod.CHATTER_RATIO:g}x less total variation than SMC in S1) survives "
              f"{say(smooth[True])}, and is lost with {say(smooth[False])}."]
+    if inert:
+        lines.append(f"{say(inert)} changes no run here: its runs equal the paper's to the bit (the effect is never "
+                     "reached, e.g. the beam never comes near a stop), so it says nothing about either edge.")
     more = {t.sweep: t for t in ts if t.law == "smc"}
     fewer = [t.sweep for t in ts if t.law == "srasmc" and t.sweep in more
              and (t.largest_pass or 0.0) < (more[t.sweep].largest_pass or 0.0)]
