@@ -433,3 +433,21 @@ def test_the_shipped_tuning_can_drive_the_estimates_to_the_projections_boundary(
     assert 0.99 * radius <= on <= radius * (1 + 1e-12), on
     off = w_travel(replace(base, controller={**base.controller, "projection": False}))
     assert off > 100 * radius, off
+
+
+def test_the_tuned_smc_variant_names_its_runs_with_one_law_suffix(tuned: Path) -> None:
+    """`laboratory_rig_tuned_smc` names its law already: its CSVs are S1_laboratory_rig_tuned_smc.csv,
+    not ..._smc_smc.csv."""
+    scen = tuned / "verify" / "scenarios"
+    names = sorted(p.name for p in scen.glob("S*_laboratory_rig_tuned*.csv"))
+    assert "S1_laboratory_rig_tuned_smc.csv" in names and "S1_laboratory_rig_tuned_srasmc.csv" in names, names
+    assert not [n for n in names if "_smc_smc" in n or "_srasmc_srasmc" in n], names
+
+
+def test_two_variants_that_would_name_one_run_alike_are_refused() -> None:
+    from heli2dof.spec.config import runs
+    from heli2dof.spec.validate import UsageError
+
+    data = {"scenario": {"S1": {}}, "variant": {"x": {"title": "x", "laws": ["smc"]}, "x_smc": {"title": "x smc", "laws": ["smc"]}}}
+    with pytest.raises(UsageError, match="both name their run S1_x_smc"):
+        runs(data, None, None, True)

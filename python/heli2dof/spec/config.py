@@ -40,6 +40,10 @@ class RunSpec:
 
     @property
     def name(self) -> str:
+        """`S1_smc`, `S1_rig_lag_srasmc`; a variant that names its law already (the tuning's
+        `laboratory_rig_tuned_smc`) is not given it twice: `S1_laboratory_rig_tuned_smc`."""
+        if self.variant.endswith(f"_{self.law}"):
+            return f"{self.scenario}_{self.variant}"
         return f"{self.scenario}_{self.variant + '_' if self.variant else ''}{self.law}"
 
 
@@ -145,4 +149,11 @@ def runs(data: dict[str, Any], scenarios: list[str] | None, laws: list[str] | No
                     plant_scale={k: float(v) for k, v in merged.get("plant_scale", {}).items()},
                     controller=dict(merged.get("controller", {})),
                 ))
+    seen: dict[str, RunSpec] = {}
+    for r in out:
+        other = seen.setdefault(r.name, r)
+        if other is not r:
+            raise UsageError(f"variants {other.variant or '(none)'!r} ({other.law}) and {r.variant!r} ({r.law}) both name "
+                             f"their run {r.name}; allowed: variant names that do not end in another variant's name "
+                             "and a law, or laws = [...] that keep them apart")
     return out
