@@ -1,5 +1,6 @@
 """docs/tuning.md's snippets, run exactly as printed (beside test_readme.py): the shipped
-tuning of both laws for the laboratory rig, with its verification."""
+tuning of both laws for the laboratory rig on a tenth of its trial budget, with its verification
+(the full budget runs in `cargo xtask bench`)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ def test_the_readme_tuning_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> Non
     import pyarrow.parquet as pq
 
     laws = pq.read_table(tune / "trials.parquet").column("law").to_pylist()
-    assert laws.count("srasmc") == 960 and laws.count("smc") == 480
+    assert laws.count("srasmc") == 96 and laws.count("smc") == 48
     md = (tune / "tune.md").read_text()
     assert "### Verification" in md and "| SRASMC | " in md and "| SMC | " in md and (tune / "tuned.toml").is_file()
     assert "## What bounds it" in md and (tune / "bandwidth.png").is_file()

@@ -123,7 +123,10 @@ def test_bad_arguments_are_one_line_exit_2(tmp_path: Path, fmu_dir: Path, capsys
     (full / "x").write_text("")
     for args, needle in ((["--workers", "0"], "--workers 0: must be >= 1"),
                          (["--resume"], "holds no tuning"),
-                         (["--scheduler", "localhost:1"], "expected an address like tcp://HOST:PORT")):
+                         (["--scheduler", "localhost:1"], "expected an address like tcp://HOST:PORT"),
+                         (["--trials", "0"], "--trials 0: budget '0' is not a whole number of trials; allowed: 1 to 100000"),
+                         (["--trials", "smc=4"], "--trials smc=4: 'smc' is not a law this spec tunes"),
+                         (["--trials", "srasmc=many"], "--trials srasmc=many: the budget of srasmc 'many' is not a whole number")):
         code = tune_main([str(spec), "--out", str(tmp_path / "o"), "--fmu-dir", str(fmu_dir), *args])
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and needle in err, err

@@ -7,6 +7,7 @@ use crate::setup::{python, setup};
 use crate::{Failure, Res, msrv, root};
 use std::path::PathBuf;
 use std::process::Command;
+use std::time::Instant;
 
 pub(crate) fn figure(text: &str, key: &str) -> Res<f64> {
     text.lines()
@@ -148,6 +149,26 @@ pub(crate) fn bench(reps: u32) -> Res {
             )
         },
     )?;
+    let tune_out = root().join("target/bench/tune");
+    let tuning = st.run(
+        "the shipped tuning, full budget (laboratory_rig: 960 + 480 trials, then its verification)",
+        || {
+            // A tuning writes only into a new or empty folder.
+            let _ = std::fs::remove_dir_all(&tune_out);
+            let t0 = Instant::now();
+            run(python(&[
+                "-m",
+                "heli2dof",
+                "tune",
+                "laboratory_rig",
+                "--no-progress",
+                "--out",
+            ])
+            .arg(&tune_out)
+            .current_dir(root()))?;
+            Ok(t0.elapsed().as_secs_f64())
+        },
+    )?;
     let (fmpy, nat, floor) = (
         figure(&py, "fmpy_suite_ms")?,
         figure(&native, "native_suite_ms")?,
@@ -269,6 +290,20 @@ pub(crate) fn bench(reps: u32) -> Res {
     md.extend(
         windows
             .lines()
+            .filter(|l| l.starts_with('|'))
+            .map(|l| format!("{l}\n")),
+    );
+    md.push_str(&format!(
+        "\n## The shipped tuning, full budget (`heli2dof tune laboratory_rig`): {tuning:.0} s end to end\n\n"
+    ));
+    let tune_md = std::fs::read_to_string(tune_out.join("tune.md")).map_err(|e| e.to_string())?;
+    md.extend(
+        tune_md
+            .split("## Headline")
+            .nth(1)
+            .unwrap_or_default()
+            .lines()
+            .take_while(|l| !l.starts_with("## "))
             .filter(|l| l.starts_with('|'))
             .map(|l| format!("{l}\n")),
     );

@@ -38,6 +38,9 @@ def parser(prog: str) -> argparse.ArgumentParser:
     add_cluster_arguments(p)
     p.add_argument("--resume", action="store_true", help="continue the tuning in --out from its journal")
     p.add_argument("--no-verify", action="store_true", help="skip the verification runs and studies of the chosen design")
+    p.add_argument("--trials", metavar="N|LAW=N,...",
+                   help="the trial budget instead of the spec's: N for every law, or one per law (srasmc=96,smc=48); "
+                        "a quick look before the full budget")
     add_fmu_arguments(p)
     return p
 
@@ -53,10 +56,38 @@ def stage(t0: float, text: str) -> None:
 
 
 
-def manifest(specs: tuple[Any, ...], fmu_sha: str) -> dict[str, Any]:
+def trial_budgets(text: str, laws: tuple[str, ...]) -> dict[str, int]:
+    """`--trials`: `N` for every law, or `LAW=N,...` with one entry per law of the spec."""
+    from ..spec.validate import UsageError, nearest
+    from .spec import MAX_TRIALS
+
+    def count(word: str, what: str) -> int:
+        if not word.strip().isdigit() or not 1 <= int(word) <= MAX_TRIALS:
+            raise UsageError(f"--trials {text}: {what} {word.strip()!r} is not a whole number of trials; allowed: 1 to {MAX_TRIALS}")
+        return int(word)
+
+    if "=" not in text:
+        n = count(text, "budget")
+        return {law: n for law in laws}
+    out: dict[str, int] = {}
+    for part in text.split(","):
+        law, _, n = part.partition("=")
+        law = law.strip()
+        if law not in laws:
+            raise UsageError(f"--trials {text}: {law!r} is not a law this spec tunes{nearest(law, laws)}; allowed: {', '.join(laws)}")
+        out[law] = count(n, f"the budget of {law}")
+    missing = [law for law in laws if law not in out]
+    if missing:
+        raise UsageError(f"--trials {text}: no budget for {', '.join(missing)}; give one per law ({', '.join(laws)}) or one N for all")
+    return out
+
+
+def manifest(specs: tuple[Any, ...], fmu_sha: str, budgets_overridden: bool = False) -> dict[str, Any]:
     import hashlib
 
-    sha = hashlib.sha256("".join(s.sha256 for s in specs).encode()).hexdigest()
+    # A budget given on the command line is part of what a resumed tuning must match.
+    extra = "".join(f"{s.law}={s.trials}" for s in specs) if budgets_overridden else ""
+    sha = hashlib.sha256(("".join(s.sha256 for s in specs) + extra).encode()).hexdigest()
     return {"format": FORMAT, "spec_sha256": sha, "fmu_sha256": fmu_sha, "spec": specs[0].raw}
 
 
@@ -179,6 +210,11 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         fmus = read_fmus(args.fmu_dir)
         cat = Catalogue.load(args.fmu_dir / "Heli2DofPlant.fmu", args.fmu_dir / "Heli2DofController.fmu")
         specs = load_spec(spec_path, cat, DEFAULT_SCENARIOS)
+        if args.trials is not None:
+            from dataclasses import replace
+
+            budgets = trial_budgets(args.trials, tuple(s.law for s in specs))
+            specs = tuple(replace(s, trials=budgets[s.law]) for s in specs)
         spec = specs[0]
         import importlib.util
 
@@ -187,7 +223,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
         if importlib.util.find_spec("optuna") is None:
             raise UsageError("optuna is not installed in this Python (`cargo xtask setup` installs the pinned requirements)")
         out = args.out or Path("results") / f"tune-{spec_path.stem}"
-        man = manifest(specs, fmu_hash(fmus))
+        man = manifest(specs, fmu_hash(fmus), args.trials is not None)
         prepare_out(out, man, args.resume)
         from ..study.execute import connect
 
