@@ -15,7 +15,11 @@ pub struct Cli {
     #[arg(long, default_value = "target/fmu", global = true)]
     pub fmu_dir: PathBuf,
     /// Scenario file
-    #[arg(long, default_value = "python/heli2dof/scenarios.toml", global = true)]
+    #[arg(
+        long,
+        default_value = "python/heli2dof/spec/scenarios.toml",
+        global = true
+    )]
     pub scenario_file: PathBuf,
     #[command(subcommand)]
     pub cmd: Cmd,

@@ -1,4 +1,4 @@
-//! `heli-cosim`: the fmpy master of `python/heli2dof/cosim.py`, call for call, in Rust through
+//! `heli-cosim`: the fmpy master of `python/heli2dof/masters/cosim.py`, call for call, in Rust through
 //! the FMUs' C ABI (`fmu`). Same scenario file, same call order, same CSV columns, so its results can
 //! be compared bit for bit with the Python master's, and its speed shows the FMUs' own cost.
 // Only `fmu`, the FMI host, calls into C (and says so at its top).

@@ -1,5 +1,5 @@
-//! The scenario file (`python/heli2dof/scenarios.toml`), read with the same merge rules as the Python
-//! side (`python/heli2dof/config.py`): defaults, then the scenario's own tables.
+//! The scenario file (`python/heli2dof/spec/scenarios.toml`), read with the same merge rules as the Python
+//! side (`python/heli2dof/spec/config.py`): defaults, then the scenario's own tables.
 
 use std::collections::BTreeMap;
 use toml::{Table, Value};

@@ -1,7 +1,7 @@
 //! One study run through the FMUs, reduced to its metrics while it runs: nothing is recorded
 //! but what the metrics need, so that a chunk of thousands of runs never leaves Rust.
 //!
-//! The metrics are those of `python/heli2dof/metrics.py` (the report's), computed as the run
+//! The metrics are those of `python/heli2dof/scenarios/metrics.py` (the report's), computed as the run
 //! goes; `python/heli2dof/study/engines.py` computes the same ones from fmpy's arrays, and a
 //! test holds the two engines to each other.
 

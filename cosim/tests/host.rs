@@ -20,7 +20,7 @@ fn fmu_dir() -> PathBuf {
 /// The shipped S1 SRASMC run, cut to `stop` s.
 fn s1(stop: f64) -> RunSpec {
     let text = std::fs::read_to_string(
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../python/heli2dof/scenarios.toml"),
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../python/heli2dof/spec/scenarios.toml"),
     )
     .unwrap();
     let mut spec = runs(&text, Some(&["S1".into()]), Some(&["srasmc".into()]))

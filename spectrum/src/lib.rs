@@ -1,4 +1,4 @@
-//! The RMS of a signal above a cut-off frequency, as `python/heli2dof/metrics.py::hf_rms` (the
+//! The RMS of a signal above a cut-off frequency, as `python/heli2dof/scenarios/metrics.py::hf_rms` (the
 //! report's) computes it with `scipy.signal.welch`: Welch's estimate of the one-sided power
 //! spectral density with 2-s periodic Hann segments overlapping by half, each with its
 //! least-squares line removed, averaged, and integrated from the cut-off (exclusive) to the

@@ -115,3 +115,20 @@ def test_no_modules_import_each_other() -> None:
         if v not in index:
             visit(v)
     assert cycles == [], f"modules that import each other: {cycles}"
+
+
+def test_every_path_into_the_package_named_in_the_sources_and_docs_exists() -> None:
+    """A module that moves leaves no stale `python/heli2dof/...` behind in the Rust sources, the
+    docs, the scripts or the package itself (a default path of heli-cosim, a doc comment)."""
+    import re
+    import subprocess
+
+    root = PKG.parents[1]
+    files = subprocess.run(["git", "ls-files", "*.rs", "*.py", "*.md", "*.toml", "*.c", ".ci/*"], cwd=root,
+                           capture_output=True, text=True, check=True).stdout.split()
+    stale = []
+    for f in files:
+        for p in set(re.findall(r"python/heli2dof/[A-Za-z0-9_/.-]*[A-Za-z0-9_]", (root / f).read_text(errors="replace"))):
+            if not (root / p).exists():
+                stale.append(f"{f}: {p}")
+    assert stale == [], stale
