@@ -2,7 +2,7 @@
 //! Python benchmarks), written to target/bench/.
 
 use crate::fmus::fmus;
-use crate::proc::{Out, Stages, cargo, run, run_tee, shown};
+use crate::proc::{Stages, cargo, run, run_tee, shown};
 use crate::setup::{python, setup};
 use crate::{Failure, Res, msrv, root};
 use std::path::PathBuf;
@@ -135,7 +135,7 @@ pub(crate) fn bench(reps: u32) -> Res {
     let windows = st.run(
         "the Windows DLL under wine beside the Linux binaries (our C host)",
         || {
-            let msrv_linux = msrv::build(msrv::LINUX, None, &Out::Terminal)?;
+            let msrv_linux = msrv::build(msrv::LINUX, None)?;
             bench_output(
                 python(&[
                     "-m",

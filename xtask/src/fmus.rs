@@ -1,7 +1,7 @@
 //! `cargo xtask fmus`: the FMUs' binaries for every platform (x86-64 Linux against glibc 2.17,
 //! Windows and ARM64 through `msrv`), packaged deterministically into FMI 2.0 and FMI 3.0 archives.
 
-use crate::proc::{Out, cargo, run};
+use crate::proc::{cargo, run};
 use crate::setup::{build_lock, build_tools, ensure_build_tools, venv_python};
 use crate::{FMUS, Res, msrv, root};
 use std::io::Write as _;
@@ -257,9 +257,8 @@ pub(crate) fn build_linux_fmus() -> Res {
     run(&mut c)
 }
 
-/// Build the binaries of `platforms`, the builds' output to `out`; the caller holds the build
-/// lock.
-pub(crate) fn build_platforms(platforms: &[Platform], out: &Out) -> Res<Vec<(Platform, PathBuf)>> {
+/// Build the FMUs for `platforms` and package them; the caller holds the build lock.
+pub(crate) fn package_fmus(platforms: &[Platform]) -> Res {
     let mut built = Vec::new();
     for p in platforms {
         match p {
@@ -267,20 +266,13 @@ pub(crate) fn build_platforms(platforms: &[Platform], out: &Out) -> Res<Vec<(Pla
                 build_linux_fmus()?;
                 built.push((*p, root().join("target").join(LINUX_TARGET).join("release")));
             }
-            Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS, None, out)?)),
+            Platform::Windows => built.push((*p, msrv::build(msrv::WINDOWS, None)?)),
             Platform::Arm64 => {
                 let linker = zig_linker("aarch64-linux-gnu")?;
-                built.push((*p, msrv::build(msrv::ARM64, Some(&linker), out)?));
+                built.push((*p, msrv::build(msrv::ARM64, Some(&linker))?));
             }
         }
     }
-    Ok(built)
-}
-
-/// Package the built binaries into the FMI 2.0 and FMI 3.0 FMUs.
-pub(crate) fn package_built(mut built: Vec<(Platform, PathBuf)>) -> Res {
-    // The order the platforms are listed in, whatever order they were built in.
-    built.sort_by_key(|(p, _)| *p as u8);
     let built = Built(built);
     let out = root().join("target/fmu");
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
@@ -301,11 +293,6 @@ pub(crate) fn package_built(mut built: Vec<(Platform, PathBuf)>) -> Res {
         );
     }
     Ok(())
-}
-
-/// Build the FMUs for `platforms` and package them; the caller holds the build lock.
-pub(crate) fn package_fmus(platforms: &[Platform]) -> Res {
-    package_built(build_platforms(platforms, &Out::Terminal)?)
 }
 
 /// Every FMU with every platform: what the results and the tests are made of.

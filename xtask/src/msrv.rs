@@ -12,7 +12,7 @@
 //! same sources and the same dependency requirements, except where
 //! `[workspace.metadata.msrv.dependencies]` in the root Cargo.toml says otherwise and why.
 
-use crate::proc::{Out, cargo, run, run_to};
+use crate::proc::{cargo, run};
 use crate::{Res, root};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -297,9 +297,8 @@ fn cargo_home(vendor: &Path) -> Res<PathBuf> {
 }
 
 /// Build the two FMU cdylibs with Debian's Rust 1.63 for `target`, linked by `linker` (None:
-/// the target's default, mingw-w64 for Windows), the build's output to `out`; returns the
-/// directory holding them.
-pub fn build(target: &str, linker: Option<&Path>, out: &Out) -> Res<PathBuf> {
+/// the target's default, mingw-w64 for Windows); returns the directory holding them.
+pub fn build(target: &str, linker: Option<&Path>) -> Res<PathBuf> {
     let ws = stage()?;
     let home = cargo_home(&resolve_and_vendor(&ws)?)?;
     let target_dir = msrv_dir().join("target");
@@ -330,7 +329,7 @@ pub fn build(target: &str, linker: Option<&Path>, out: &Out) -> Res<PathBuf> {
     for k in ["plant-fmu", "controller-fmu"] {
         c.args(["-p", k]);
     }
-    run_to(&mut c, out)?;
+    run(&mut c)?;
     Ok(target_dir.join(target).join("release"))
 }
 

@@ -2,12 +2,10 @@
 //! with one summary line of what ran and what passed.
 
 use crate::bench::build_native_runner;
-use crate::fmus::{Platform, build_linux_fmus, build_platforms, chosen_platforms, package_built};
-use crate::proc::Out;
+use crate::fmus::{build_linux_fmus, chosen_platforms, package_fmus};
 use crate::proc::{Stages, cargo, run, run_tee};
 use crate::setup::{Background, build_lock, ensure_native_extension, python};
 use crate::{Failure, Res, root};
-use std::path::PathBuf;
 
 /// Test counts read from the runners' own closing lines.
 #[derive(Default)]
@@ -58,25 +56,11 @@ impl Counts {
     }
 }
 
-/// The Windows and ARM64 builds, in a thread of their own.
-type CrossBuild = std::thread::JoinHandle<Res<Vec<(Platform, PathBuf)>>>;
-
-/// The cross builds' binaries, once their thread is done.
-fn join_cross(handle: Option<CrossBuild>) -> Res<Vec<(Platform, PathBuf)>> {
-    match handle {
-        Some(h) => h
-            .join()
-            .unwrap_or_else(|_| Err("the Windows and ARM64 builds' thread panicked".into())),
-        None => Ok(Vec::new()),
-    }
-}
-
 pub(crate) fn test(pytest_args: &[String]) -> Res {
     let mut st = Stages::new();
     let mut counts = Counts::default();
     let total_stages = 12;
     let mut bg: Option<Background> = None;
-    let mut cross: Option<CrossBuild> = None;
     let r = (|| -> Res {
         let lock = build_lock("set-up")?;
         let b = bg.insert(st.run(
@@ -88,18 +72,6 @@ pub(crate) fn test(pytest_args: &[String]) -> Res {
         })?;
         st.run("build the FMUs' Linux binaries", build_linux_fmus)?;
         st.run("wait for the Debian packages", || b.debian())?;
-        // The Windows and ARM64 builds (Debian's Rust 1.63) run beside clippy: each spends much
-        // of its time in one crate at a time (nalgebra, then the FMUs, with one codegen unit and
-        // LTO), which leaves a core for clippy.
-        let others: Vec<Platform> = chosen_platforms(None, true)?
-            .into_iter()
-            .filter(|p| *p != Platform::Linux)
-            .collect();
-        let log = root().join("target/xtask-cross.log");
-        std::fs::write(&log, b"").map_err(|e| format!("{}: {e}", log.display()))?;
-        cross = Some(std::thread::spawn(move || {
-            build_platforms(&others, &Out::Log(log))
-        }));
         st.run("cargo clippy -D warnings", || {
             run(cargo().args([
                 "clippy",
@@ -111,15 +83,9 @@ pub(crate) fn test(pytest_args: &[String]) -> Res {
             ]))
         })?;
         st.run("wait for .venv", || b.join())?;
-        st.run(
-            "build and package the FMUs (the Windows and ARM64 builds ran beside clippy)",
-            || {
-                let others = join_cross(cross.take())?;
-                let mut built = build_platforms(&[Platform::Linux], &Out::Terminal)?;
-                built.extend(others);
-                package_built(built)
-            },
-        )?;
+        st.run("build and package the FMUs", || {
+            package_fmus(&chosen_platforms(None, true)?)
+        })?;
         st.run(
             "build the heli2dof_native extension (maturin)",
             ensure_native_extension,
@@ -171,12 +137,10 @@ pub(crate) fn test(pytest_args: &[String]) -> Res {
         })?;
         Ok(())
     })();
-    // After a failure the set-up's apt or pip, and the cross builds' cargo, must not outlive
-    // this command.
+    // After a failure the set-up's apt or pip must not outlive this command.
     if let Some(b) = bg.as_mut() {
         let _ = b.join();
     }
-    let _ = join_cross(cross.take());
     let failed_stages = usize::from(r.is_err());
     // The failure's detail first, so that the summary is the last line.
     if let Err(Failure::Msg(e)) = &r {
