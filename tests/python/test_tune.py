@@ -403,11 +403,13 @@ def test_same_curves_names_the_first_identical_condition() -> None:
 
 
 def test_the_shipped_tuning_can_drive_the_estimates_to_the_projections_boundary(fmu_dir: Path) -> None:
-    """The shipped tuning's `projection` dimension acts: a candidate at the low end of its
-    `W_hat_radius` range keeps the estimates on that ball in the rig's S1 (where the paper's law
-    takes them thousands away), so switching the projection off changes the run. Fails if the
-    projection stops acting, or if the spec loses the radii that make it act."""
+    """The shipped tuning's `projection` dimension acts: the candidate with the paper's values and
+    the projection on keeps the estimates on the FMU's default ball (W_hat within 20 of the
+    nominal W) in the rig's S1, where the same candidate with it off takes them thousands away.
+    Fails if the projection stops acting, or if the spec stops tuning it."""
     from dataclasses import replace
+
+    from fmpy import read_model_description
 
     from heli2dof.masters.cosim import simulate
     from heli2dof.spec.config import DEFAULT_SCENARIOS, RunSpec
@@ -419,11 +421,13 @@ def test_the_shipped_tuning_can_drive_the_estimates_to_the_projections_boundary(
     shipped = Path(__file__).resolve().parents[2] / "python" / "heli2dof" / "tunings" / "laboratory_rig.toml"
     spec = next(s for s in load_spec(shipped, cat, DEFAULT_SCENARIOS) if s.law == "srasmc")
     params = {p.name: p for p in spec.params}
-    assert {"projection", "W_hat_radius", "g_hat_radius_fraction"} <= set(params)
-    radius = params["W_hat_radius"].low
+    assert params["projection"].kind == "bool"
+    md = read_model_description(str(fmu_dir / "Heli2DofController.fmu"), validate=False)
+    radius = float(next(v.start for v in md.modelVariables if v.name == "W_hat_radius"))
     values = {p.name: p.paper for p in spec.params}
-    values.update(projection=True, W_hat_radius=radius)
+    values["projection"] = True
     run = candidate_runs(spec, values, plant_samples(spec)[:1])[0]
+    assert "W_hat_radius" not in run["controller"]  # the FMU's own ball
     base = RunSpec(scenario="S1", variant="laboratory_rig", law="srasmc", title="S1", step=run["step"],
                    stop_time=run["stop_time"], plant=run["plant"], plant_scale=run["plant_scale"], controller=run["controller"])
 
