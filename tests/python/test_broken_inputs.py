@@ -311,7 +311,7 @@ def test_the_native_runner_cli_refuses_broken_input_in_one_line_with_exit_2(tmp_
     writes its CSVs only when all have run."""
     exe = ROOT / "target" / "release" / "heli-cosim"
     assert exe.is_file(), "the native runner stage builds it"
-    scen = ROOT / "python" / "heli2dof" / "scenarios.toml"
+    from heli2dof.spec.config import DEFAULT_SCENARIOS as scen
 
     def cosim(d: Path, *args: str) -> subprocess.CompletedProcess[str]:
         return subprocess.run([str(exe), "--fmu-dir", str(d), "--scenario-file", str(scen), "run", *args],

@@ -412,7 +412,9 @@ def test_sampled_controller_is_the_same_through_model_exchange_and_cosimulation(
     from heli2dof.masters.cosim import simulate
     from heli2dof.masters.memaster import simulate_me
 
-    data = load([Path(__file__).parents[2] / "python" / "heli2dof" / "scenarios.toml"])
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
+
+    data = load([DEFAULT_SCENARIOS])
     base = runs(data, ["S3"], ["srasmc"], False)[0]
     spec = replace(base, stop_time=3.0, controller={**base.controller, "sample_period": 2e-3})
     cs, me = simulate(spec, fmu_dir), simulate_me(spec, fmu_dir)

@@ -116,8 +116,8 @@ pub(crate) fn bench(reps: u32) -> Res {
                 .current_dir(root()),
         )
     })?;
-    let criterion = st.run("criterion (cargo bench -p heli-cosim)", || {
-        bench_output(cargo().args(["bench", "-p", "heli-cosim"]))
+    let criterion = st.run("criterion (cargo bench -p heli-bench)", || {
+        bench_output(cargo().args(["bench", "-p", "heli-bench"]))
     })?;
     let instr = st.run("callgrind instruction counts", instructions_per_step)?;
     let callpath = st.run(
@@ -207,7 +207,7 @@ pub(crate) fn bench(reps: u32) -> Res {
             n.coupling, n.study, n.floor, n.coupling / n.floor, n.study / n.floor
         ));
     }
-    md.push_str("\n## Criterion (cargo bench -p heli-cosim)\n\n| benchmark | time [low median high] |\n|---|---|\n");
+    md.push_str("\n## Criterion (cargo bench -p heli-bench)\n\n| benchmark | time [low median high] |\n|---|---|\n");
     let mut name = String::new();
     for line in criterion.lines() {
         if let Some(t) = line.trim().strip_prefix("time:") {

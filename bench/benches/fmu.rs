@@ -1,5 +1,5 @@
 //! Criterion benchmarks: the FMUs through their C ABI (via the `fmi` crate), and the model
-//! functions called directly. Run with `cargo bench -p heli-cosim` (FMUs from `cargo xtask fmus`).
+//! functions called directly. Run with `cargo bench -p heli-bench` (FMUs from `cargo xtask fmus`).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
