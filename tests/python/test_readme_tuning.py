@@ -10,8 +10,8 @@ import pytest
 
 from readme_snippets import run, scratch, snippets
 
-# About 350 s on 2 cores: started first (conftest.py).
-pytestmark = pytest.mark.long(350)
+# About 150 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(150)
 
 
 def test_the_readme_tuning_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None:

@@ -100,6 +100,9 @@ BAD = [
     ("[[parameter]]\nparameter = 'K_theta'\nrange = [1.0, 2.0]\n[verify]\nstudies = ['sobol']", "verify.studies = 'sobol': unknown"),
     ("", "parameter: a tuning needs at least one [[parameter]]"),
     (f"{K_ONLY}\n[objectives]\nchoose = 'best'", "objectives.choose = 'best': unknown; allowed: knee, accurate"),
+    ("extends = 'nope.toml'", "extends = 'nope.toml': no such file"),
+    ("extends = 'bad.toml'", "extends = 'bad.toml': "),
+    ("extends = 3", "extends = 3: expected the path of a tuning spec"),
 ]
 
 
@@ -458,3 +461,21 @@ def test_two_variants_that_would_name_one_run_alike_are_refused() -> None:
     data = {"scenario": {"S1": {}}, "variant": {"x": {"title": "x", "laws": ["smc"]}, "x_smc": {"title": "x smc", "laws": ["smc"]}}}
     with pytest.raises(UsageError, match="both name their run S1_x_smc"):
         runs(data, None, None, True)
+
+
+def test_a_spec_that_extends_another_is_that_spec_with_its_own_values_on_top(fmu_dir: Path) -> None:
+    """The README's quick tuning is the shipped one with a smaller budget and verification: the
+    same search space, runs and seed."""
+    from heli2dof.spec.config import DEFAULT_SCENARIOS
+    from heli2dof.spec.validate import Catalogue
+    from heli2dof.tune.spec import load_spec
+
+    cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
+    folder = Path(__file__).resolve().parents[2] / "python" / "heli2dof" / "tunings"
+    full = load_spec(folder / "laboratory_rig.toml", cat, DEFAULT_SCENARIOS)
+    quick = load_spec(folder / "laboratory_rig_quick.toml", cat, DEFAULT_SCENARIOS)
+    assert [s.law for s in quick] == [s.law for s in full] == ["srasmc", "smc"]
+    for a, b in zip(full, quick):
+        assert (a.params, a.base, a.seed, a.batch) == (b.params, b.base, b.seed, b.batch)
+        assert b.trials * 10 == a.trials
+        assert b.monte_carlo_samples == 200 and a.monte_carlo_samples == 2000

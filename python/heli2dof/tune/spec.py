@@ -247,10 +247,29 @@ def _laws(d: dict[str, Any]) -> tuple[str, ...]:
     return (_choice("law", d.get("law", "srasmc"), LAWS),)
 
 
+def read_layered(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A spec's TOML, layered over the spec it `extends` (a path relative to it): its tables
+    merge into the base's, its other values (and lists: `[[parameter]]`) replace the base's."""
+    from ..spec.config import deep_merge
+
+    d = read_spec(path, "tuning spec")
+    if "extends" not in d:
+        return d
+    base = d.pop("extends")
+    if not isinstance(base, str):
+        raise UsageError(f"extends = {base!r}: expected the path of a tuning spec, relative to {path.name}")
+    target = (path.parent / base).resolve()
+    if target in seen or target == path.resolve():
+        raise UsageError(f"extends = {base!r}: {target} extends itself, through {len(seen) + 1} spec(s)")
+    if not target.is_file():
+        raise UsageError(f"extends = {base!r}: no such file ({target})")
+    return deep_merge(read_layered(target, (*seen, path.resolve())), d)
+
+
 def load_spec(path: Path, cat: Catalogue, builtin: Path) -> tuple[TuneSpec, ...]:
     """Read and check a tuning spec, one TuneSpec per law it tunes (in the spec's order);
     `builtin` is our scenarios.toml, layered under `scenario_file`."""
-    d = read_spec(path, "tuning spec")
+    d = read_layered(path)
     _keys("spec", d, TOP_KEYS)
     laws = _laws(d)
     opt = _keys("optimizer", d.get("optimizer", {}), OPTIMIZER_KEYS)
