@@ -65,8 +65,8 @@ BREAKS: dict[str, tuple[Callable[[bytes], bytes], str]] = {
 }
 
 
-def run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
+def run(cmd: list[str], cwd: Path, **extra_env: str) -> subprocess.CompletedProcess[str]:
+    env = {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"} | extra_env
     return subprocess.run([sys.executable, "-m", "heli2dof", *cmd], capture_output=True, text=True, cwd=cwd, env=env,
                           timeout=300)
 
@@ -215,7 +215,10 @@ def test_a_long_run_says_how_far_it_has_come(tmp_path: Path, fmu_dir: Path) -> N
     steps per second and the time left on the status line."""
     out = tmp_path / "out"
     r = run(["scenarios", "--fmu-dir", str(fmu_dir), "--out", str(out), "--step", "1e-4", "--stop-time", "10",
-             "--scenarios", "S1", "--laws", "srasmc", "--no-variants", "--no-thresholds", "--csv", "none"], tmp_path)
+             "--scenarios", "S1", "--laws", "srasmc", "--no-variants", "--no-thresholds", "--csv", "none"], tmp_path,
+            # Every 0.2 s rather than after 3 s: the run takes 3 s or less when the machine is quick
+            # (it did once, and no line came).
+            HELI2DOF_PROGRESS_EVERY_S="0.2")
     assert r.returncode == 0, r.stderr[-3000:]
     ticks = [p for p in r.stderr.split("\r") if "S1_srasmc: t = " in p]
     assert ticks, r.stderr[-2000:]

@@ -70,6 +70,15 @@ class Progress:
     def __init__(self, enabled: bool) -> None:
         self.enabled = enabled
         self.t0 = time.time()
+        self.run_after = self.RUN_AFTER_S
+        # The tests shorten it: whether a run takes 3 s depends on the machine's hour, and a
+        # test of the status line must not.
+        every = os.environ.get("HELI2DOF_PROGRESS_EVERY_S", "")
+        try:
+            if every and float(every) > 0:
+                self.run_after = float(every)
+        except ValueError:
+            pass
 
     def ticker(self, i: int, n: int, spec: Any) -> Any:
         """The fmpy master's `tick(k, points)` for run i of n."""
@@ -78,7 +87,7 @@ class Progress:
 
         def tick(k: int, points: int) -> None:
             now = time.time()
-            if not self.enabled or k == 0 or now - last[0] < self.RUN_AFTER_S:
+            if not self.enabled or k == 0 or now - last[0] < self.run_after:
                 return
             last[0] = now
             rate = k / (now - start)
