@@ -11,6 +11,7 @@ import shutil
 import stat
 import subprocess
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,20 @@ def ecos(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copy(src, exe)
     exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
     return exe
+
+
+@pytest.fixture
+def ecos_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """A TMPDIR of the test's own for Ecos, in this process and its children. Ecos 0.7.2 unpacks
+    the SSP into `$TMPDIR/ecos_ssp_<uuid>` and never removes it (1.8 MB a run; the FMUs' own folders
+    it removes): the test checks that this is all it leaves, and removes it."""
+    scratch = tmp_path / "ecos-tmp"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    yield scratch
+    left = sorted(p.name for p in scratch.iterdir())
+    shutil.rmtree(scratch)
+    assert all(n.startswith("ecos_ssp_") for n in left) and len(left) <= 1, left
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -71,7 +86,8 @@ def test_the_ecos_ssp_holds_the_sets_ecos_can_run_and_no_enumeration(results: Pa
 
 
 @pytest.mark.parametrize("name", SETS)
-def test_ecos_runs_the_shipped_ssp_as_our_simultaneous_master(results: Path, ecos: Path, tmp_path: Path, name: str) -> None:
+def test_ecos_runs_the_shipped_ssp_as_our_simultaneous_master(results: Path, ecos: Path, ecos_tmp: Path,
+                                                              tmp_path: Path, name: str) -> None:
     ssp = results / "HeliClosedLoop_ecos.ssp"
     r = subprocess.run([str(ecos), "simulate", "--path", str(ssp), "--stopTime", "10", "--stepSize", "0.001",
                         "--parameterSet", name], cwd=tmp_path, capture_output=True, text=True, timeout=300)
@@ -95,7 +111,7 @@ def test_ecos_runs_the_shipped_ssp_as_our_simultaneous_master(results: Path, eco
     assert apart > 100 * CSV_PRECISION
 
 
-def test_ecos_python_api_gives_our_simultaneous_master_to_rounding(results: Path, ecos: Path) -> None:
+def test_ecos_python_api_gives_our_simultaneous_master_to_rounding(results: Path, ecos: Path, ecos_tmp: Path) -> None:
     """Through `EcosSimulation` at full precision: the same loop, up to rounding (Ecos adds its
     time up step by step; we take k h)."""
     from ecospy import EcosSimulation

@@ -132,3 +132,22 @@ def test_every_path_into_the_package_named_in_the_sources_and_docs_exists() -> N
             if not (root / p).exists():
                 stale.append(f"{f}: {p}")
     assert stale == [], stale
+
+
+def test_no_compiled_binary_is_tracked() -> None:
+    """Binaries are built, never committed: a probe's host executables once landed at the root.
+    ELF and PE headers are looked for in every tracked file."""
+    import subprocess
+
+    root = PKG.parents[1]
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True, check=True).stdout.split(b"\0")
+    binaries = []
+    for f in filter(None, files):
+        p = root / f.decode()
+        if p.is_file():
+            with open(p, "rb") as fh:
+                head = fh.read(4)
+                if head == b"\x7fELF" or head[:2] == b"MZ" or p.suffix in (".so", ".dll", ".exe"):
+                    binaries.append(f.decode())
+    assert binaries == [], f"tracked binaries: {binaries}"
+    assert len(files) > 100
