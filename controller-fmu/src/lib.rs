@@ -10,6 +10,7 @@
 mod timing;
 
 use fmi_export::{Ctx, EventUpdate, FmuModel, Interface, Jacobian, Log, Values};
+use heli::compensation::{self as comp, Lead, Predictor};
 use heli::continuous::{self, ContinuousAdaptation, Mode, OutputJacobian};
 use heli::control::{
     Adaptation, ControlOutput, ControllerConfig, Estimates, GLaw, Gains, Law, Measurement,
@@ -20,7 +21,7 @@ use heli::reference::{RefKind, RefSample, Reference};
 use heli::rig::{VelocityEstimator, VelocitySource};
 use heli::{at, Vec2, Vec5};
 use serde::{Deserialize, Serialize};
-use timing::{Decision, Timing};
+use timing::{Compensation, Decision, Timing};
 
 pub mod md {
     include!(concat!(env!("OUT_DIR"), "/model_description.rs"));
@@ -75,7 +76,75 @@ fn timing(v: &Values) -> Result<Timing, String> {
     let delay = v.i(vr::OUTPUT_DELAY);
     let delay =
         usize::try_from(delay).map_err(|_| format!("output_delay = {delay} must be >= 0 steps"))?;
-    Ok(Timing::new(period, delay, est))
+    Ok(Timing::new(
+        period,
+        delay,
+        est,
+        compensation(v, source, period)?,
+    ))
+}
+
+/// The controller's estimate of the motors' lag, checked.
+fn tau_hat(v: &Values) -> Result<Vec2, String> {
+    let tau = Vec2::new(v.r(vr::TAU_P_HAT), v.r(vr::TAU_Y_HAT));
+    for (name, x) in [("tau_p_hat", tau.x), ("tau_y_hat", tau.y)] {
+        if !(x.is_finite() && (0.0..=10.0).contains(&x)) {
+            return Err(format!(
+                "{name} = {x} s must be in [0, 10] (0: no lag on that axis)"
+            ));
+        }
+    }
+    Ok(tau)
+}
+
+/// Lag and delay compensation from the parameters: both act once per sample, so both need one.
+fn compensation(v: &Values, source: VelocitySource, period: f64) -> Result<Compensation, String> {
+    let (lag, delay) = (v.b(vr::LAG_COMPENSATION), v.b(vr::DELAY_COMPENSATION));
+    if (lag || delay) && period <= 0.0 {
+        let name = if lag {
+            "lag_compensation"
+        } else {
+            "delay_compensation"
+        };
+        return Err(format!(
+            "{name} needs sample_period > 0: it is a digital controller's compensation, computed once per sample (set sample_period to the rig's, e.g. 0.002 s)"
+        ));
+    }
+    let tau = tau_hat(v)?;
+    let lead = if lag {
+        let tf = v.r(vr::LAG_FILTER);
+        if !(tf.is_finite() && (1e-6..=10.0).contains(&tf)) {
+            return Err(format!("lag_filter = {tf} s must be in [1e-6, 10]"));
+        }
+        Some(Lead::new(&tau, tf, period))
+    } else {
+        None
+    };
+    let predictor = if delay {
+        let horizon = v.r(vr::PREDICTION_HORIZON);
+        if !(horizon.is_finite() && (0.0..=1.0).contains(&horizon)) {
+            return Err(format!(
+                "prediction_horizon = {horizon} s must be in [0, 1]"
+            ));
+        }
+        let rate_lag = match source {
+            VelocitySource::Inputs => 0.0,
+            VelocitySource::Filtered => {
+                2.0 * v.r(vr::VELOCITY_DAMPING) / (std::f64::consts::TAU * v.r(vr::VELOCITY_CUTOFF))
+            }
+            VelocitySource::BackwardDifference => 0.5 * period,
+        };
+        Some(Predictor { horizon, rate_lag })
+    } else {
+        None
+    };
+    Ok(Compensation {
+        lead,
+        predictor,
+        // Without lag compensation the predictor's motors follow the commands at once, unless
+        // the user gave a lag: the estimate is the controller's model either way.
+        tau_hat: tau,
+    })
 }
 
 /// More than this many mode switches within [`SWITCH_SPAN`] seconds of model time is refused
@@ -322,6 +391,34 @@ fn reference_source(v: &Values) -> Result<Option<Reference>, String> {
     }))
 }
 
+/// The reference the controller tracks: the built-in one, stretched to a feasible duration when
+/// `feasible_reference` is set (`heli::compensation::feasible_reference`).
+fn tracked_reference(v: &Values, cfg: &ControllerConfig) -> Result<Option<Reference>, String> {
+    let source = reference_source(v)?;
+    match source {
+        Some(r) if v.b(vr::FEASIBLE_REFERENCE) => {
+            let margin = v.r(vr::REF_VOLTAGE_MARGIN);
+            if !(margin.is_finite() && margin > 0.0 && margin <= 1.0) {
+                return Err(format!("ref_voltage_margin = {margin} must be in (0, 1]"));
+            }
+            let tau = if v.b(vr::LAG_COMPENSATION) {
+                tau_hat(v)?
+            } else {
+                Vec2::zeros()
+            };
+            Ok(Some(comp::feasible_reference(cfg, &r, &tau, margin)?))
+        }
+        other => Ok(other),
+    }
+}
+
+/// What `ref_duration_used` shows: the tracked move's duration, or ref_duration.
+fn duration_used(reference: &Option<Reference>, v: &Values) -> f64 {
+    reference
+        .as_ref()
+        .map_or(v.r(vr::REF_DURATION), |r| r.duration)
+}
+
 fn reference_at(source: &Option<Reference>, v: &Values, t: f64) -> RefSample {
     match source {
         Some(r) => r.at(t),
@@ -367,6 +464,31 @@ impl Controller {
             self.mode
         } else {
             ad.mode(Mode::Adapting, est, out)
+        }
+    }
+
+    /// What the law acts on at a sample at `t`: the sampled angles `x` with the rates `rate`,
+    /// and the reference `now`; with delay compensation both the prediction ahead.
+    #[allow(clippy::too_many_arguments)]
+    fn law_inputs(
+        &self,
+        cfg: &ControllerConfig,
+        est: &Estimates,
+        source: &Option<Reference>,
+        x: &Vec2,
+        rate: &Vec2,
+        now: &RefSample,
+        t: f64,
+    ) -> (Measurement, RefSample) {
+        let m = Measurement { x: *x, dx: *rate };
+        let horizon = self.timing.horizon();
+        if horizon > 0.0 {
+            (
+                self.timing.ahead(cfg, est, &m),
+                comp::reference_ahead(source, now, t, horizon),
+            )
+        } else {
+            (self.timing.ahead(cfg, est, &m), *now)
         }
     }
 
@@ -420,8 +542,18 @@ impl FmuModel for Controller {
     fn update_parameters(&mut self, v: &Values) -> Result<(), String> {
         let cfg = config(v)?;
         cfg.gains.validate()?;
+        let mut reference = reference_source(v)?;
+        // A feasible reference's duration was chosen at initialization and stays: a tunable
+        // parameter changed during the run must not move the reference under it.
+        if v.b(vr::FEASIBLE_REFERENCE) {
+            if let (Some(new), Some(old)) = (reference.as_mut(), self.reference.as_ref()) {
+                if new.kind == RefKind::MinimumJerk && old.kind == RefKind::MinimumJerk {
+                    new.duration = old.duration;
+                }
+            }
+        }
         self.cfg = cfg;
-        self.reference = reference_source(v)?;
+        self.reference = reference;
         self.ramp = v.r(vr::DEAD_ZONE_RAMP);
         Ok(())
     }
@@ -429,9 +561,11 @@ impl FmuModel for Controller {
     fn initialize(&mut self, v: &mut Values, _t0: f64, log: &mut Log) -> Result<(), String> {
         let (cfg, est, det_min) = Self::validated(v)?;
         let timing = timing(v)?;
+        let reference = tracked_reference(v, &cfg)?;
+        v.set_r(vr::REF_DURATION_USED, duration_used(&reference, v));
         *self = Self {
             cfg,
-            reference: reference_source(v)?,
+            reference,
             est,
             xi: Vec2::zeros(),
             det_min,
@@ -478,7 +612,10 @@ impl FmuModel for Controller {
         // cached ones (by reference: they are a few hundred bytes).
         let fresh;
         let (cfg, source) = if ctx.initializing {
-            fresh = (config(v)?, reference_source(v)?);
+            let cfg = config(v)?;
+            let reference = tracked_reference(v, &cfg)?;
+            v.set_r(vr::REF_DURATION_USED, duration_used(&reference, v));
+            fresh = (cfg, reference);
             (&fresh.0, &fresh.1)
         } else {
             (&self.cfg, &self.reference)
@@ -509,25 +646,26 @@ impl FmuModel for Controller {
                     Decision::Sample(rate, _) => rate,
                     Decision::Hold(_) => m.dx,
                 };
-                let out = cfg
-                    .output(est, &Measurement { x: m.x, dx: rate }, &r)
-                    .map_err(fail)?;
+                let (sampled, ahead) = self.law_inputs(cfg, est, source, &m.x, &rate, &r, t);
+                let out = cfg.output(est, &sampled, &ahead).map_err(fail)?;
+                // The lead starts at rest on its first input: the first command is the output.
                 (out, out.u, rate)
             } else {
                 let out = self.timing.held_output();
-                (out, out.u, self.timing.rate())
+                (out, self.timing.sent(), self.timing.rate())
             }
         } else if !ctx.initializing && !me && self.timing.active() {
             match self.timing.decide(t, &m.x, &m.dx) {
                 Decision::Sample(rate, estimator) => {
-                    let sampled = Measurement { x: m.x, dx: rate };
-                    let out = cfg.output(est, &sampled, &r).map_err(fail)?;
-                    self.timing.pending(t, out, estimator, rate);
-                    (out, self.timing.sent(&out.u), rate)
+                    let (sampled, ahead) = self.law_inputs(cfg, est, source, &m.x, &rate, &r, t);
+                    let out = cfg.output(est, &sampled, &ahead).map_err(fail)?;
+                    self.timing
+                        .pending(t, out, estimator, rate, &cfg.gains.v_max);
+                    (out, self.timing.sent(), rate)
                 }
                 Decision::Hold(out) => {
                     self.timing.held();
-                    (out, self.timing.sent(&out.u), self.timing.rate())
+                    (out, self.timing.sent(), self.timing.rate())
                 }
             }
         } else {
@@ -541,6 +679,9 @@ impl FmuModel for Controller {
             ],
         );
         v.set_block(vr::DTHETA_EST, [rate.x, rate.y]);
+        let motor = self.timing.motor();
+        v.set_r(vr::MOTOR_P_HAT, motor.x);
+        v.set_r(vr::MOTOR_Y_HAT, motor.y);
         v.set_b(vr::SATURATED, out.saturated);
         if ctx.initializing {
             write_estimates(v, est);
@@ -675,10 +816,12 @@ impl FmuModel for Controller {
             let r = reference_at(&self.reference, v, t);
             let fail = |e| format!("no finite control output ({e:?}) at t = {t}");
             if let Decision::Sample(rate, estimator) = self.timing.decide(t, &m.x, &m.dx) {
-                let sampled = Measurement { x: m.x, dx: rate };
-                let out = self.cfg.output(&est, &sampled, &r).map_err(fail)?;
-                let raw = continuous::unclamped(&self.cfg, &est, &sampled, &r).map_err(fail)?;
-                self.timing.take(t, out, raw, estimator, rate);
+                let (sampled, ahead) =
+                    self.law_inputs(&self.cfg, &est, &self.reference, &m.x, &rate, &r, t);
+                let out = self.cfg.output(&est, &sampled, &ahead).map_err(fail)?;
+                let raw = continuous::unclamped(&self.cfg, &est, &sampled, &ahead).map_err(fail)?;
+                let v_max = self.cfg.gains.v_max;
+                self.timing.take(t, out, raw, estimator, rate, &v_max);
                 self.last = out;
             }
         }
@@ -832,7 +975,7 @@ impl FmuModel for Controller {
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, log: &mut Log) -> Result<(), String> {
         if self.timing.active() {
-            if let Some(w) = self.timing.commit(t, h, &self.last.u) {
+            if let Some(w) = self.timing.commit(t, h) {
                 log.warning(w);
             }
         }

@@ -5,7 +5,9 @@
 //! point) and committed in `do_step`, so that repeated reads see the same sample and the FMU
 //! state between the two stays consistent.
 
-use heli::control::ControlOutput;
+use heli::compensation::{motor_after, Lead, Predictor};
+use heli::control::{ControlOutput, ControllerConfig, Estimates, Measurement};
+use heli::plant::saturate;
 use heli::rig::{VelocityEstimator, VelocitySource};
 use heli::Vec2;
 use serde::{Deserialize, Serialize};
@@ -18,6 +20,27 @@ pub struct Pending {
     rate: Vec2,
     /// The output before clamping (Model Exchange's saturation indicators).
     raw: Vec2,
+    /// What goes to the amplifier: the law's output, through the lead when the lag is
+    /// compensated; and the lead after this sample.
+    command: Vec2,
+    lead: Option<Lead>,
+}
+
+/// What the controller does about the rig (`heli::compensation`); all off by default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Compensation {
+    pub lead: Option<Lead>,
+    pub predictor: Option<Predictor>,
+    /// The controller's estimate of the motors' lag (its motor model, and the lead's zero).
+    pub tau_hat: Vec2,
+}
+
+impl Compensation {
+    pub const OFF: Self = Self {
+        lead: None,
+        predictor: None,
+        tau_hat: Vec2::new(0.0, 0.0),
+    };
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,11 +54,17 @@ pub struct Timing {
     held: ControlOutput,
     held_rate: Vec2,
     held_raw: Vec2,
+    held_command: Vec2,
     pending: Option<Pending>,
     /// The outputs of the last `line.len()` communication points, oldest at `head`.
     line: Vec<Vec2>,
     head: usize,
     warned_period: bool,
+    comp: Compensation,
+    /// The controller's estimate of the motors' output now (its commands through `tau_hat`).
+    motor: Vec2,
+    /// The last communication step [s] (0 before the first): the delay line's time base.
+    step: f64,
 }
 
 /// What the controller computes at a communication point.
@@ -48,7 +77,12 @@ pub enum Decision {
 }
 
 impl Timing {
-    pub fn new(period: f64, delay: usize, estimator: VelocityEstimator) -> Self {
+    pub fn new(
+        period: f64,
+        delay: usize,
+        estimator: VelocityEstimator,
+        comp: Compensation,
+    ) -> Self {
         Self {
             period,
             estimator,
@@ -58,10 +92,14 @@ impl Timing {
             held: ControlOutput::default(),
             held_rate: Vec2::zeros(),
             held_raw: Vec2::zeros(),
+            held_command: Vec2::zeros(),
             pending: None,
             line: vec![Vec2::zeros(); delay],
             head: 0,
             warned_period: false,
+            comp,
+            motor: Vec2::zeros(),
+            step: 0.0,
         }
     }
 
@@ -70,6 +108,7 @@ impl Timing {
             0.0,
             0,
             VelocityEstimator::new(VelocitySource::Inputs, 20.0, 0.85),
+            Compensation::OFF,
         )
     }
 
@@ -136,6 +175,18 @@ impl Timing {
         Decision::Sample(rate, estimator)
     }
 
+    /// The command for the law's output `u` (clamped to `v_max` after the lead), and the lead
+    /// after it.
+    fn command(&self, u: &Vec2, v_max: &Vec2) -> (Vec2, Option<Lead>) {
+        match &self.comp.lead {
+            Some(lead) => {
+                let (y, next) = lead.apply(u);
+                (saturate(&y, v_max).0, Some(next))
+            }
+            None => (*u, None),
+        }
+    }
+
     /// The sample at `t` gave `out`: it is pending until `commit`.
     pub fn pending(
         &mut self,
@@ -143,18 +194,23 @@ impl Timing {
         out: ControlOutput,
         estimator: VelocityEstimator,
         rate: Vec2,
+        v_max: &Vec2,
     ) {
+        let (command, lead) = self.command(&out.u, v_max);
         self.pending = Some(Pending {
             t,
             out,
             estimator,
             rate,
             raw: out.u,
+            command,
+            lead,
         });
     }
 
     /// Model Exchange: the sample at the time event `t` is final at once (`raw` is the output
     /// before clamping, for the saturation indicators).
+    #[allow(clippy::too_many_arguments)]
     pub fn take(
         &mut self,
         t: f64,
@@ -162,13 +218,26 @@ impl Timing {
         raw: Vec2,
         estimator: VelocityEstimator,
         rate: Vec2,
+        v_max: &Vec2,
     ) {
+        // No delay line in Model Exchange: the held command acted since the last sample.
+        if self.samples > 0 {
+            self.motor = motor_after(
+                &self.motor,
+                &self.held_command,
+                &self.comp.tau_hat,
+                t - self.last,
+            );
+        }
+        let (command, lead) = self.command(&out.u, v_max);
         self.accept(Pending {
             t,
             out,
             estimator,
             rate,
             raw,
+            command,
+            lead,
         });
     }
 
@@ -180,6 +249,10 @@ impl Timing {
         self.held = p.out;
         self.held_rate = p.rate;
         self.held_raw = p.raw;
+        self.held_command = p.command;
+        if p.lead.is_some() {
+            self.comp.lead = p.lead;
+        }
         self.last = p.t;
         self.samples = if self.period > 0.0 {
             // Instants skipped by a long step are not made up for later.
@@ -206,23 +279,89 @@ impl Timing {
         self.pending.as_ref().map_or(self.held_rate, |p| p.rate)
     }
 
-    /// What reaches the amplifier now: the output of `output_delay` steps ago, or `u` itself.
-    pub fn sent(&self, u: &Vec2) -> Vec2 {
-        self.line.get(self.head).copied().unwrap_or(*u)
+    /// The command of the current point: the pending sample's, or the held one.
+    fn current_command(&self) -> Vec2 {
+        self.pending
+            .as_ref()
+            .map_or(self.held_command, |p| p.command)
+    }
+
+    /// What reaches the amplifier now: the command of `output_delay` steps ago, or the current one.
+    pub fn sent(&self) -> Vec2 {
+        self.line
+            .get(self.head)
+            .copied()
+            .unwrap_or_else(|| self.current_command())
+    }
+
+    /// The controller's estimate of the motors' output now.
+    pub fn motor(&self) -> Vec2 {
+        self.motor
+    }
+
+    /// The predictor's horizon (0 without delay compensation).
+    pub fn horizon(&self) -> f64 {
+        self.comp.predictor.map_or(0.0, |p| p.horizon)
+    }
+
+    /// The measurement the law acts on: `m` itself, or with delay compensation the state
+    /// predicted over the horizon under the commands already on their way (the delay line's,
+    /// then the one in force).
+    pub fn ahead(&self, cfg: &ControllerConfig, est: &Estimates, m: &Measurement) -> Measurement {
+        match &self.comp.predictor {
+            None => *m,
+            Some(p) => {
+                let n = self.line.len();
+                let queue = |k: usize| {
+                    if k < n {
+                        self.line.get((self.head + k) % n).copied()
+                    } else {
+                        None
+                    }
+                };
+                // The command in force before this sample: a repeated decision at one point
+                // must not see the pending sample's own command.
+                let hold = self.held_command;
+                let ahead = p.predict(
+                    cfg,
+                    est,
+                    m,
+                    &self.motor,
+                    &self.comp.tau_hat,
+                    queue,
+                    self.step,
+                    &hold,
+                );
+                // Estimates that have run away can make the model's prediction overflow: the
+                // law then acts on the measurement, as without the predictor, rather than fail.
+                if ahead.x.iter().chain(ahead.dx.iter()).all(|v| v.is_finite()) {
+                    ahead
+                } else {
+                    *m
+                }
+            }
+        }
     }
 
     /// End of the communication point `t` (the step from it starts): the pending sample becomes
     /// the held one and `u`, the output computed at this point, enters the delay line. Returns a
     /// warning the first time the step is longer than the sample period.
-    pub fn commit(&mut self, t: f64, h: f64, u: &Vec2) -> Option<String> {
+    pub fn commit(&mut self, t: f64, h: f64) -> Option<String> {
         // `calculate` ran at this point just before the step (the layer guarantees it), so a
         // pending sample is this point's. Its time is the FMU's own clock, which `decide` used;
         // the master's `t` may differ from it by rounding.
+        let applied = self.sent();
         if let Some(p) = self.pending.take() {
             self.accept(p);
         }
+        // The amplifier holds `applied` over this step: the motors' estimate follows it.
+        if h.is_finite() && h > 0.0 {
+            self.motor = motor_after(&self.motor, &applied, &self.comp.tau_hat, h);
+            self.step = h;
+        }
+        let u = self.held_command;
         if let Some(slot) = self.line.get_mut(self.head) {
-            *slot = *u;
+            *slot = u;
             self.head = (self.head + 1) % self.line.len();
         }
         if self.period > 0.0 && h > self.period * (1.0 + 1e-9) && !self.warned_period {
@@ -250,24 +389,20 @@ mod tests {
     #[test]
     fn samples_every_other_point_and_delays_by_whole_steps() {
         let est = VelocityEstimator::new(VelocitySource::Inputs, 20.0, 0.85);
-        let mut t = Timing::new(2e-3, 1, est);
+        let mut t = Timing::new(2e-3, 1, est, Compensation::OFF);
         let mut sent = vec![];
         let mut sampled = vec![];
         for k in 0..6 {
             let time = k as f64 * 1e-3;
-            let u = match t.decide(time, &Vec2::zeros(), &Vec2::zeros()) {
+            match t.decide(time, &Vec2::zeros(), &Vec2::zeros()) {
                 Decision::Sample(rate, e) => {
                     sampled.push(k);
-                    t.pending(time, out(k as f64), e, rate);
-                    out(k as f64)
+                    t.pending(time, out(k as f64), e, rate, &Vec2::new(24.0, 24.0));
                 }
-                Decision::Hold(o) => {
-                    t.held();
-                    o
-                }
-            };
-            sent.push(t.sent(&u.u).x);
-            assert!(t.commit(time, 1e-3, &u.u).is_none());
+                Decision::Hold(_) => t.held(),
+            }
+            sent.push(t.sent().x);
+            assert!(t.commit(time, 1e-3).is_none());
         }
         assert_eq!(sampled, vec![0, 2, 4]);
         // Held between samples, one step late, 0 V before the first output arrives.
@@ -277,11 +412,17 @@ mod tests {
     #[test]
     fn a_repeated_decision_at_one_point_is_the_same_sample() {
         let est = VelocityEstimator::new(VelocitySource::BackwardDifference, 20.0, 0.85);
-        let mut t = Timing::new(0.0, 0, est);
+        let mut t = Timing::new(0.0, 0, est, Compensation::OFF);
         if let Decision::Sample(rate, e) = t.decide(0.0, &Vec2::new(1.0, 0.0), &Vec2::zeros()) {
-            t.pending(0.0, ControlOutput::default(), e, rate);
+            t.pending(
+                0.0,
+                ControlOutput::default(),
+                e,
+                rate,
+                &Vec2::new(24.0, 24.0),
+            );
         }
-        t.commit(0.0, 1e-3, &Vec2::zeros());
+        t.commit(0.0, 1e-3);
         let a = t.decide(1e-3, &Vec2::new(1.002, 0.0), &Vec2::zeros());
         let b = t.decide(1e-3, &Vec2::new(1.002, 0.0), &Vec2::zeros());
         match (a, b) {

@@ -8,6 +8,7 @@
 #![allow(clippy::indexing_slicing)]
 
 pub mod closed_loop;
+pub mod compensation;
 pub mod continuous;
 pub mod control;
 pub mod integrator;
