@@ -162,13 +162,14 @@ pub struct Recorded {
 }
 
 /// The controller's reference settings and limits the metrics need (`cosim.REFERENCE_PARAMS`).
-pub const REFERENCE_PARAMS: [&str; 6] = [
+pub const REFERENCE_PARAMS: [&str; 7] = [
     "theta_target",
     "psi_target",
     "ref_start",
     "ref_duration",
     "Vp_max",
     "Vy_max",
+    "ref_duration_used",
 ];
 
 /// One closed-loop run: the call sequence of `cosim.py`'s `simulate`, every signal recorded.

@@ -210,9 +210,12 @@ fn run_inner(pair: &Pair, spec: &RunSpec, hf: bool) -> Result<Outcome, String> {
     // The steps taken from a saturated point, counted by the controller: the flag itself is
     // read once, at the last point, instead of at every point.
     let sat_steps_vr = pair.controller.vrs(&["saturated_steps"])?;
-    let ref_vr =
-        pair.controller
-            .vrs(&["ref_start", "ref_duration", "theta_target", "psi_target"])?;
+    let ref_vr = pair.controller.vrs(&[
+        "ref_start",
+        "ref_duration_used",
+        "theta_target",
+        "psi_target",
+    ])?;
     let kind_vr = pair.controller.vrs(&["reference"])?;
     let refused_vr = pair.controller.vrs(&["refused_updates"])?;
 

@@ -21,12 +21,14 @@ RIG = {"sample_period": 2e-3, "velocity_source": "filtered", "Vp_max": 24.0, "Vy
 
 
 def test_with_every_option_off_the_default_job_is_unchanged_bit_for_bit(results: Path) -> None:
-    """Every CSV of the default job (the paper's runs and every variant, full precision) has the
-    SHA-256 it had at 14f842b, the commit before the compensation existed."""
+    """Every CSV the default job wrote at 14f842b, the commit before the compensation existed (the
+    paper's runs and every variant, full precision), has the same SHA-256 now; the only runs
+    added since are the compensating variants'."""
     expected = dict(reversed(line.split()) for line in (DATA / "default_job_full_csv.sha256").read_text().splitlines())
     got = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(results.glob("S*.csv"))}
-    assert len(expected) == 112 and set(got) == set(expected)
+    assert len(expected) == 112 and set(expected) <= set(got)
     assert [n for n in expected if got[n] != expected[n]] == []
+    assert all("_compensat" in n for n in set(got) - set(expected)), sorted(set(got) - set(expected))
 
 
 def controller(fmu: Path, values: dict[str, Any]) -> Slave:

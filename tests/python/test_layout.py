@@ -15,6 +15,7 @@ FLOORS = [
     {"fmi"},
     {"masters"},
     {"scenarios"},
+    {"limit"},
     {"study"},
     {"tune"},
     {"bench", "dist"},

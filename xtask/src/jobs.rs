@@ -1,5 +1,5 @@
 //! The commands that run the Python package after the set-up and the FMUs: `scenarios`,
-//! `dist`, `study`, `tune`, and the native runner's `cosim`.
+//! `dist`, `study`, `tune`, `limit`, and the native runner's `cosim`.
 
 use crate::fmus::fmus;
 use crate::proc::{Stages, cargo, child_exit};
@@ -39,6 +39,11 @@ pub(crate) fn python_job(stage: &str, module: &[&str], args: &[String], help_now
         child_exit(&mut c)
     })?;
     Ok(())
+}
+
+/// `heli2dof limit`: the physical limit (CasADi and IPOPT, from the pinned requirements).
+pub(crate) fn limit(args: &[String]) -> Res {
+    python_job("limit", &["heli2dof", "limit"], args, asks_help(args))
 }
 
 pub(crate) fn scenarios(args: &[String]) -> Res {

@@ -4,7 +4,7 @@
 
 use crate::bench::bench;
 use crate::fmus::{Platform, chosen_platforms, fmus_for};
-use crate::jobs::{cosim, dask_job, dist, scenarios};
+use crate::jobs::{cosim, dask_job, dist, limit, scenarios};
 use crate::setup::setup;
 use crate::suite::test;
 use clap::{Parser, Subcommand};
@@ -106,6 +106,18 @@ enum Cmd {
         )]
         args: Vec<String>,
     },
+    /// Build the FMUs and compute the physical limit of the tracking on the rig (the arguments are
+    /// those of `heli2dof limit`: --out DIR, --variant, --scenarios, --measures, --stop-time;
+    /// `cargo xtask limit --help` lists them)
+    #[command(disable_help_flag = true)]
+    Limit {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
     /// Build the FMUs and write the release archive target/dist/heli2dof-fmus-VERSION.zip: both
     /// FMUs in both standards, the two SSPs, the cross-check set, the docs, SHA256SUMS and
     /// MANIFEST.json (the arguments are those of `python -m heli2dof.dist`: --out DIR)
@@ -183,7 +195,7 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             let commands = if e.kind() == clap::error::ErrorKind::InvalidSubcommand {
-                "; commands: setup, fmus, test, scenarios, study, tune, cosim, bench (cargo xtask --help)"
+                "; commands: setup, fmus, test, scenarios, study, tune, limit, cosim, bench (cargo xtask --help)"
             } else {
                 ""
             };
@@ -201,6 +213,7 @@ fn main() -> ExitCode {
         Cmd::Dist { args } => dist(&args),
         Cmd::Study { args } => dask_job("study", &args),
         Cmd::Tune { args } => dask_job("tune", &args),
+        Cmd::Limit { args } => limit(&args),
         Cmd::Cosim { args } => cosim(&args),
         Cmd::Bench { reps } => bench(reps),
     };

@@ -53,7 +53,8 @@ def configure_plant(plant: Any, spec: RunSpec) -> None:
     plant.set(spec.plant_values({k: plant.start_value(k) for k in spec.plant_scale}))
 
 
-REFERENCE_PARAMS = ["theta_target", "psi_target", "ref_start", "ref_duration", "Vp_max", "Vy_max"]
+# ref_duration_used: the move the controller tracks (a feasible reference stretches it).
+REFERENCE_PARAMS = ["theta_target", "psi_target", "ref_start", "ref_duration", "Vp_max", "Vy_max", "ref_duration_used"]
 
 
 def controller_params(ctrl: Any) -> dict[str, float]:

@@ -46,7 +46,11 @@ def run_metrics(r: RunResult) -> dict[str, Any]:
     p = r.controller_params
     kind = REFERENCE_KINDS.get(int(p["reference"]), "?")
     t0 = p["ref_start"]
-    t_end_move = t0 + (p["ref_duration"] if kind == "minimum_jerk" else 0.0)
+    # The move the controller tracks (a feasible reference stretches ref_duration); the paper's
+    # move is ref_duration's, and the error against it is reported beside.
+    used = p.get("ref_duration_used", p["ref_duration"])
+    stretched = kind == "minimum_jerk" and used != p["ref_duration"]
+    t_end_move = t0 + (used if kind == "minimum_jerk" else 0.0)
     # Steps are judged after the same 1-s window as the minimum-jerk move.
     after = t >= t0 + max(p["ref_duration"], 1.0) if kind == "step" else t >= t_end_move
     finite = all(bool(np.isfinite(c[k]).all()) for k in ("theta", "psi", "dtheta", "dpsi", "Vp", "Vy"))
@@ -58,6 +62,7 @@ def run_metrics(r: RunResult) -> dict[str, Any]:
         "law": r.spec.law,
         "reference": kind,
         "ref_duration_s": float(p["ref_duration"]),
+        "ref_duration_used_s": float(used),
         "theta_target": float(p["theta_target"]),
         "psi_target": float(p["psi_target"]),
         "stop_time_s": float(t[-1]),
@@ -78,6 +83,21 @@ def run_metrics(r: RunResult) -> dict[str, Any]:
             ch["settling_time_5pct_s"] = settling_time(t, x, target, 0.05, t0)
             ch["overshoot_pct"] = float(max(0.0, np.max(np.sign(target) * (x - target))) / amp * 100)
         ch["max_error_after_move_pct"] = float(np.max(np.abs(e[after])) / amp * 100) if after.any() else None
+        if stretched:
+            # Against the paper's move: the same minimum jerk over ref_duration, judged after it.
+            r = np.clip((t - t0) / p["ref_duration"], 0.0, 1.0)
+            late = t >= t0 + p["ref_duration"]
+            e_paper = x - target * r**3 * (10 - 15 * r + 6 * r * r)
+            ch["max_error_after_paper_move_pct"] = float(np.max(np.abs(e_paper[late])) / amp * 100) if late.any() else None
+        else:
+            ch["max_error_after_paper_move_pct"] = ch["max_error_after_move_pct"]
+        # The move included: where a move cannot be followed (S3/S4's yaw on the rig) this is
+        # the figure the physical limit bounds from below.
+        ch["max_error_whole_run_pct"] = float(np.max(np.abs(e)) / amp * 100)
+        if stretched:
+            ch["max_error_whole_run_paper_pct"] = float(np.max(np.abs(e_paper)) / amp * 100)
+        else:
+            ch["max_error_whole_run_paper_pct"] = ch["max_error_whole_run_pct"]
         ch["rms_error_after_move_pct"] = float(np.sqrt(np.mean(e[after] ** 2)) / amp * 100) if after.any() else None
         ch["final_error_pct"] = float(abs(e[-1]) / amp * 100)
         ch["iae_rad_s"] = float(np.sum(0.5 * (np.abs(e[1:]) + np.abs(e[:-1])) * dt))

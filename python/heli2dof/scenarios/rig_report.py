@@ -27,6 +27,54 @@ def rig_variants(data: dict[str, Any]) -> list[str]:
     return [name for name, v in data.get("variant", {}).items() if v.get("group") == "rig"]
 
 
+def compensation_variants(data: dict[str, Any]) -> list[str]:
+    """The variants in which the controller compensates the rig (docs/compensation.md)."""
+    return [name for name, v in data.get("variant", {}).items() if v.get("group") == "compensation"]
+
+
+def compensation_section(metrics: list[dict[str, Any]], variants: list[str], titles: dict[str, str],
+                         figures: dict[str, str]) -> list[str]:
+    """The compensated runs beside the preset's, per scenario and law: the error after the move
+    against the reference tracked and against the paper's move, the error over the whole run, and
+    the voltages' total variation and content above 10 Hz."""
+    by = {(m["scenario"], m["variant"], m["law"]): m for m in metrics}
+    lines = [
+        "## The controller compensating the rig",
+        "",
+        f"The {PRESET} preset again, the controller now compensating what the rig adds (docs/compensation.md): a lead "
+        "on the motors' lag, the law acting on the state its own model predicts over the loop's delay, and, where a "
+        "variant sets it, a move stretched until its feedforward fits the amplifiers. The least error any controller "
+        "could reach on this rig is `heli2dof limit`'s (docs/compensation.md, The physical limit).",
+        "",
+        "| variant | what it sets |",
+        "|---|---|",
+        *[f"| {v} | {titles.get(v, v)} |" for v in variants],
+        "",
+        "Max error after the move (the reference tracked; after the paper's 1-s move against the paper's reference, "
+        "where the variant stretches it), max error over the whole run, total variation of both voltages [V], the "
+        "larger RMS above 10 Hz [V]:",
+        "",
+        "| scenario | law | run | after the move | after the paper's move | whole run | total variation | above 10 Hz |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for scen in SCENARIOS:
+        for law in LAWS:
+            for v in [PRESET, *variants]:
+                m = by.get((scen, v, law))
+                if m is None:
+                    continue
+                unb = "" if m["bounded"] else " (unbounded)"
+                lines.append(f"| {scen} | {law} | {v} | {_g(worst(m, 'max_error_after_move_pct'))}{unb} "
+                             f"| {_g(worst(m, 'max_error_after_paper_move_pct'))} | {_g(worst(m, 'max_error_whole_run_pct'))} "
+                             f"| {_g(total_variation(m))} | {_g(hf(m))} |")
+    lines.append("")
+    for v in variants:
+        cells = [f"[{s}]({figures[f'rigfx_{v}_{s}']})" for s in SCENARIOS if f"rigfx_{v}_{s}" in figures]
+        if cells:
+            lines += [f"{v} in the paper's layout: " + ", ".join(cells) + ".", ""]
+    return lines
+
+
 def hf(m: dict[str, Any]) -> float:
     """The larger RMS above 10 Hz of the two voltages [V] (inf when unknown)."""
     vals = [m[ch].get("hf_rms_V") for ch in ("theta", "psi")]
@@ -383,7 +431,7 @@ def section(metrics: list[dict[str, Any]], specs: list[RunSpec], variants: list[
     return lines
 
 
-def figure_jobs(results: list[RunResult], variants: list[str]) -> list[tuple[str, str, Callable[[Path], None]]]:
+def figure_jobs(results: list[RunResult], variants: list[str], compensating: frozenset[str] = frozenset()) -> list[tuple[str, str, Callable[[Path], None]]]:
     """The paper's figure layout for every rig variant and scenario: the preset's as `rig_S{n}`
     (shown in the report), each effect's as `rigfx_{variant}_S{n}` (linked from it)."""
     from . import figures
@@ -397,6 +445,8 @@ def figure_jobs(results: list[RunResult], variants: list[str]) -> list[tuple[str
                 continue
             if v == PRESET:
                 key, name, title = f"rig_{s}", f"fig_rig_{s}.png", f"{s} on the laboratory rig (every effect at its preset; docs/rig.md)"
+            elif v in compensating:
+                key, name, title = f"rigfx_{v}_{s}", f"fig_{v}_{s}.png", f"{s} on the laboratory rig, the controller compensating it: {v}"
             else:
                 key, name, title = f"rigfx_{v}_{s}", f"fig_{v}_{s}.png", f"{s} with one rig effect: {v}"
             jobs.append((key, name, lambda p, runs=runs, title=title: figures.scenario_figure(runs, title, p)))

@@ -102,7 +102,8 @@ def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], s
             r = by_key[key]
             jobs.append((f"estimates_{key[1] or 'as_printed'}", f"fig_estimates_{r.spec.name}.png",
                          lambda path, r=r: figures.estimates_figure(r, path)))
-    jobs += rig_report.figure_jobs(results, rig_report.rig_variants(data))
+    comp = rig_report.compensation_variants(data)
+    jobs += rig_report.figure_jobs(results, rig_report.rig_variants(data) + comp, frozenset(comp))
     draw_all([(name, st.path(name), draw) for _, name, draw in jobs], stage)
     return {key: name for key, name, _ in jobs}
 
@@ -128,7 +129,9 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     metrics = [run_metrics(r) for r in results]
     stage(f"CSVs ({csv_mode})")
     rig_variants = rig_report.rig_variants(data)
-    write_csvs(st, results, csv_mode, frozenset(rig_variants))
+    comp_variants = rig_report.compensation_variants(data)
+    # The compensated runs are rig runs: their CSVs carry the rig's columns too.
+    write_csvs(st, results, csv_mode, frozenset(rig_variants + comp_variants))
     figs = write_figures(st, results, data, stage)
     ran_rig = [v for v in rig_variants if any(r.spec.variant == v for r in results)]
     summary = rig_report.summary_job(metrics, ran_rig) if ran_rig else None
@@ -145,9 +148,10 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     specs = [r.spec for r in results]
     main_specs = {(s.scenario, s.law): s for s in specs if not s.variant}
     claims = claims_mod.evaluate(main_metrics, main_specs)
-    variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items() if k not in rig_variants}
+    apart = set(rig_variants) | set(comp_variants)
+    variant_titles = {k: v.get("title", k) for k, v in data.get("variant", {}).items() if k not in apart}
     rig_titles = {k: data["variant"][k].get("title", k) for k in ran_rig}
-    beyond = [m for m in metrics if m["variant"] and m["variant"] not in rig_variants]
+    beyond = [m for m in metrics if m["variant"] and m["variant"] not in apart]
     extra = beyond_summary(beyond) if beyond else []
     main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
     diffs, curves = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
@@ -160,7 +164,11 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     stage("claims, report, metrics.json")
     rig_lines = rig_report.section(metrics, specs, ran_rig, rig_titles, found, figs,
                                                    lambda c: report.modified_note(job) + report.claims_table(c), left_out) if ran_rig else []
-    st.path("report.md").write_text(report.render(specs, [m for m in metrics if m["variant"] not in rig_variants], claims, figs,
+    ran_comp = [v for v in comp_variants if any(r.spec.variant == v for r in results)]
+    if ran_comp:
+        rig_lines += rig_report.compensation_section(metrics, ran_comp, {v: data["variant"][v].get("title", v) for v in ran_comp},
+                                                     figs)
+    st.path("report.md").write_text(report.render(specs, [m for m in metrics if m["variant"] not in apart], claims, figs,
                                                   variant_titles, extra, interfaces.table(diffs, fmi3) if diffs else [], interface, fmi,
                                                   rig_lines, job))
     st.path("claims.txt").write_text("\n".join(report.modified_note(job) + report.claims_table(claims)) + "\n")

@@ -21,7 +21,7 @@ SECTION_KEYS = {"defaults": ("title", *RUN_KEYS, *TABLE_KEYS), "scenario": ("tit
                 "variant": ("title", "group", *RUN_KEYS, *TABLE_KEYS)}
 # A variant's group says where the report shows it: "beyond" the paper (the default) or the
 # effects of a real "rig".
-GROUPS = ("beyond", "rig")
+GROUPS = ("beyond", "rig", "compensation")
 
 
 class UsageError(ValueError):

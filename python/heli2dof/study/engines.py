@@ -131,8 +131,9 @@ class FmpyEngine:
         ctrl.set({**run["controller"], "law": run["law"]})
         plant.exit_init()
         ctrl.exit_init()
-        names = ["ref_start", "ref_duration", "theta_target", "psi_target"]
-        ref = dict(zip(names, ctrl.get_real(ctrl.vrs(names))))
+        # The move the controller tracks: a feasible reference stretches ref_duration.
+        names = ["ref_start", "ref_duration_used", "theta_target", "psi_target"]
+        ref = dict(zip(["ref_start", "ref_duration", "theta_target", "psi_target"], ctrl.get_real(ctrl.vrs(names))))
         ref["reference"] = float(ctrl.get_integer(ctrl.vrs(["reference"]))[0])
 
         t = time_grid(0.0, run["stop_time"], run["step"])
