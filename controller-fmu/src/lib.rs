@@ -816,6 +816,7 @@ impl FmuModel for Controller {
             let r = reference_at(&self.reference, v, t);
             let fail = |e| format!("no finite control output ({e:?}) at t = {t}");
             if let Decision::Sample(rate, estimator) = self.timing.decide(t, &m.x, &m.dx) {
+                self.timing.motor_to(t);
                 let (sampled, ahead) =
                     self.law_inputs(&self.cfg, &est, &self.reference, &m.x, &rate, &r, t);
                 let out = self.cfg.output(&est, &sampled, &ahead).map_err(fail)?;

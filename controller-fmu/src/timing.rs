@@ -65,6 +65,8 @@ pub struct Timing {
     motor: Vec2,
     /// The last communication step [s] (0 before the first): the delay line's time base.
     step: f64,
+    /// Model Exchange: the time of `motor`.
+    motor_at: f64,
 }
 
 /// What the controller computes at a communication point.
@@ -100,6 +102,7 @@ impl Timing {
             comp,
             motor: Vec2::zeros(),
             step: 0.0,
+            motor_at: f64::NEG_INFINITY,
         }
     }
 
@@ -220,15 +223,7 @@ impl Timing {
         rate: Vec2,
         v_max: &Vec2,
     ) {
-        // No delay line in Model Exchange: the held command acted since the last sample.
-        if self.samples > 0 {
-            self.motor = motor_after(
-                &self.motor,
-                &self.held_command,
-                &self.comp.tau_hat,
-                t - self.last,
-            );
-        }
+        self.motor_to(t);
         let (command, lead) = self.command(&out.u, v_max);
         self.accept(Pending {
             t,
@@ -297,6 +292,21 @@ impl Timing {
     /// The controller's estimate of the motors' output now.
     pub fn motor(&self) -> Vec2 {
         self.motor
+    }
+
+    /// Model Exchange: the motors' estimate brought to `t` under the held command (no delay line
+    /// there: the held command acted since the last sample). Before a sample's prediction, which
+    /// needs the estimate at the sample; a second call at the same time changes nothing.
+    pub fn motor_to(&mut self, t: f64) {
+        if self.samples > 0 && t > self.motor_at {
+            self.motor = motor_after(
+                &self.motor,
+                &self.held_command,
+                &self.comp.tau_hat,
+                t - self.motor_at,
+            );
+        }
+        self.motor_at = self.motor_at.max(t);
     }
 
     /// The predictor's horizon (0 without delay compensation).

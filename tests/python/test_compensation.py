@@ -198,3 +198,29 @@ def test_compensation_needs_a_sample_period(controller_fmu: Path, option: str) -
     with pytest.raises(FmuError):
         c.exit_init()
     assert any(f"{option} needs sample_period > 0" in line for line in c.log), c.log
+
+
+def test_the_compensated_controller_is_the_same_through_model_exchange_and_cosimulation(fmu_dir: Path) -> None:
+    """Lead and predictor in Model Exchange (the samples are time events, the motors' estimate
+    advanced over the time since the last sample) and in Co-Simulation (advanced step by step)
+    give the same loop to the solvers' accuracy, on a plant with the 20-ms motor lag; and the
+    compensation changes that loop. (Without the motors' estimate brought to the sample before
+    the prediction, Model Exchange predicted from the last sample's: 0.05 V apart.)"""
+    from dataclasses import replace
+
+    from heli2dof.masters.cosim import simulate
+    from heli2dof.masters.memaster import simulate_me
+    from heli2dof.spec.config import DEFAULT_SCENARIOS, load, runs
+
+    base = runs(load([DEFAULT_SCENARIOS]), ["S1"], ["srasmc"], False)[0]
+    sampled = {**base.controller, "sample_period": 2e-3}
+    # And a move stretched to fit a 6-V yaw amplifier: its end is a time event of its own.
+    comp = {**sampled, "lag_compensation": True, "delay_compensation": True, "prediction_horizon": 1e-3,
+            "feasible_reference": True, "Vy_max": 6.0}
+    lag = {**base.plant, "tau_p": 0.02, "tau_y": 0.02}
+    spec = replace(base, stop_time=2.0, plant=lag, controller=comp)
+    cs, me = simulate(spec, fmu_dir), simulate_me(spec, fmu_dir)
+    for name, tol in (("theta", 1e-6), ("psi", 1e-6), ("Vp", 1e-3), ("Vy", 1e-3)):
+        assert np.max(np.abs(cs.columns[name] - me.columns[name])) < tol, name
+    plain = simulate_me(replace(spec, controller=sampled), fmu_dir)
+    assert np.max(np.abs(plain.columns["Vp"] - me.columns["Vp"])) > 100 * np.max(np.abs(cs.columns["Vp"] - me.columns["Vp"]))
