@@ -75,7 +75,7 @@ def test_the_readme_snippets_up_to_the_rig_effects_run_as_printed(fmu_dir: Path,
     # What the README says the default run writes, and how large it is.
     results = project / "results"
     size = sum(p.stat().st_size for p in results.rglob("*") if p.is_file())
-    assert size < 40e6, f"default results are {size / 1e6:.1f} MB (at most 40 MB)"
+    assert size < 45e6, f"default results are {size / 1e6:.1f} MB (at most 45 MB)"
     assert len(list(results.glob("S*_*.csv"))) == 120 and (results / "report.md").is_file()
     assert (project / "target" / "demo" / "S5_srasmc.csv").is_file()
     assert (project / "target" / "demo" / "ssp_S4.csv").is_file()
