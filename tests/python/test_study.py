@@ -639,3 +639,36 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path: Path, fmu_dir
     err = capsys.readouterr().err
     assert f"--scheduler tcp://127.0.0.1:{port}: cannot connect" in err and err.count("\n") == 1, err
     assert not (tmp_path / "o").exists()
+
+
+def test_only_distributeds_interrupt_race_is_kept_out_of_the_log() -> None:
+    """The record tornado logs when distributed's `sync` is interrupted before it has its future
+    (a NameError in distributed/utils.py's `cancel`) is dropped; any other error passes."""
+    import logging
+
+    import distributed.utils
+    from heli2dof.study.execute import InterruptRace
+
+    def record_of(fn: Any) -> logging.LogRecord:
+        try:
+            fn()
+        except Exception:  # noqa: BLE001 - the record carries it
+            import sys
+
+            return logging.LogRecord("tornado.application", logging.ERROR, "x", 1, "Exception in callback", None, sys.exc_info())
+        raise AssertionError("no exception")
+
+    # The same failure, raised by a function named `cancel` compiled as distributed/utils.py.
+    src = "def cancel():\n    if future is not None:\n        pass\n    future = 1\n"
+    scope: dict[str, Any] = {}
+    exec(compile(src, distributed.utils.__file__, "exec"), scope)
+    race = record_of(scope["cancel"])
+    assert isinstance(race.exc_info[1], NameError) if race.exc_info else False
+    f = InterruptRace()
+    assert f.filter(race) is False
+
+    def other() -> None:
+        raise NameError("name 'future' is not defined")
+
+    assert f.filter(record_of(other)) is True  # not distributed's cancel
+    assert f.filter(logging.LogRecord("tornado.application", logging.ERROR, "x", 1, "plain", None, None)) is True

@@ -281,12 +281,33 @@ class Cluster:
             self.local.close()
 
 
+class InterruptRace:
+    """A logging filter for distributed 2026.11's race on an interrupt: when Ctrl-C or SIGTERM
+    lands before `distributed.utils.sync` has its future, the cancel callback it scheduled on the
+    event loop fails with a NameError on `future`, which tornado logs as an error with its
+    traceback (CI run 13 printed it over the clean "interrupted" line). The interrupt itself is
+    handled by the command; only that one record is dropped, every other one passes."""
+
+    def filter(self, record: object) -> bool:
+        exc = getattr(record, "exc_info", None)
+        if not exc or not isinstance(exc[1], NameError) or "'future'" not in str(exc[1]):
+            return True
+        tb = exc[2]
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        code = tb.tb_frame.f_code if tb is not None else None
+        return not (code is not None and code.co_name == "cancel" and code.co_filename.endswith("distributed/utils.py"))
+
+
 def connect(scheduler: str | None, workers: int | None) -> Cluster:
     import logging
 
     from distributed import Client, LocalCluster
 
     logging.getLogger("distributed").setLevel(logging.ERROR)
+    tornado = logging.getLogger("tornado.application")
+    if not any(isinstance(f, InterruptRace) for f in tornado.filters):
+        tornado.addFilter(InterruptRace())
     if scheduler:
         try:
             client = Client(scheduler, timeout="10s")
