@@ -136,13 +136,15 @@
     <!-- 51 --><ScalarVariable name="psi_meas" valueReference="50" causality="output" variability="continuous" initial="calculated" description="Measured yaw angle: psi through the encoder (counts_psi) plus noise (noise_psi)"><Real declaredType="Angle"/></ScalarVariable>
     <!-- 52 --><ScalarVariable name="dtheta_meas" valueReference="51" causality="output" variability="continuous" initial="calculated" description="Measured pitch rate: dtheta plus noise (noise_dtheta). Rigs without a rate sensor estimate it in the controller instead (its velocity_source)"><Real declaredType="AngularVelocity"/></ScalarVariable>
     <!-- 53 --><ScalarVariable name="dpsi_meas" valueReference="52" causality="output" variability="continuous" initial="calculated" description="Measured yaw rate: dpsi plus noise (noise_dpsi)"><Real declaredType="AngularVelocity"/></ScalarVariable>
-    <!-- 54 --><ScalarVariable name="Vp_lag" valueReference="53" causality="local" variability="continuous" initial="calculated" description="Pitch motor lag state w (starts at 0 V: the motor at rest); unused and 0 while tau_p = 0"><Real declaredType="Voltage" nominal="1"/></ScalarVariable>
+    <!-- 54 --><ScalarVariable name="Vp_lag" valueReference="53" causality="local" variability="continuous" initial="calculated" description="Pitch motor lag state w (starts at Vp_lag0, 0 V by default: the motor at rest); unused and 0 while tau_p = 0"><Real declaredType="Voltage" nominal="1"/></ScalarVariable>
     <!-- 55 --><ScalarVariable name="Vy_lag" valueReference="54" causality="local" variability="continuous" initial="calculated" description="Yaw motor lag state w; unused and 0 while tau_y = 0"><Real declaredType="Voltage" nominal="1"/></ScalarVariable>
     <!-- 56 --><ScalarVariable name="der_Vp_lag" valueReference="55" causality="local" variability="continuous" initial="calculated" description="Rate of Vp_lag: (Vp_applied - Vp_lag) / tau_p, 0 without lag"><Real quantity="ElectricPotentialRate" unit="V/s" derivative="54"/></ScalarVariable>
     <!-- 57 --><ScalarVariable name="der_Vy_lag" valueReference="56" causality="local" variability="continuous" initial="calculated" description="Rate of Vy_lag: (Vy_applied - Vy_lag) / tau_y, 0 without lag"><Real quantity="ElectricPotentialRate" unit="V/s" derivative="55"/></ScalarVariable>
     <!-- 58 --><ScalarVariable name="Vp_thrust" valueReference="57" causality="local" variability="continuous" initial="calculated" description="The pitch voltage that makes torque in eq. (1): the lag state (or Vp_applied without lag) through the dead band"><Real declaredType="Voltage"/></ScalarVariable>
     <!-- 59 --><ScalarVariable name="Vy_thrust" valueReference="58" causality="local" variability="continuous" initial="calculated" description="The yaw voltage that makes torque in eq. (1)"><Real declaredType="Voltage"/></ScalarVariable>
     <!-- 60 --><ScalarVariable name="stop_hits" valueReference="59" causality="local" variability="discrete" initial="calculated" description="Number of integrator substeps that ended on a pitch stop"><Integer/></ScalarVariable>
+    <!-- 61 --><ScalarVariable name="Vp_lag0" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="Rig effect. Initial pitch motor lag state Vp_lag [V] (0: the motor at rest), so that a run can start mid-flight, from a recorded state (ignored while tau_p = 0)"><Real declaredType="Voltage" start="0" min="-1000" max="1000"/></ScalarVariable>
+    <!-- 62 --><ScalarVariable name="Vy_lag0" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="Rig effect. Initial yaw motor lag state Vy_lag [V] (ignored while tau_y = 0)"><Real declaredType="Voltage" start="0" min="-1000" max="1000"/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
@@ -175,8 +177,8 @@
       <Unknown index="51"/>
       <Unknown index="52"/>
       <Unknown index="53"/>
-      <Unknown index="54" dependencies=""/>
-      <Unknown index="55" dependencies=""/>
+      <Unknown index="54" dependencies="35 61" dependenciesKind="dependent dependent"/>
+      <Unknown index="55" dependencies="36 62" dependenciesKind="dependent dependent"/>
       <Unknown index="56"/>
       <Unknown index="57"/>
     </InitialUnknowns>

@@ -6,6 +6,7 @@
 
 pub mod floor;
 pub mod fmu;
+pub mod replay;
 pub mod scenario;
 pub use heli_spectrum as spectrum;
 pub mod study;

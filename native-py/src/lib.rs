@@ -2,9 +2,12 @@
 //! `run_chunk` runs a list of closed-loop runs through them (the runner's own FMI 2.0 host, no
 //! Python per step, and without the GIL) and returns one row of metrics per run. A run that
 //! fails is a row with its status and message, never an exception that loses the chunk. `simulate` runs one closed loop and
-//! returns every signal the fmpy master records (`cosim.simulate`), bit for bit the same.
+//! returns every signal the fmpy master records (`cosim.simulate`), bit for bit the same. A
+//! `Replay` holds the windows of a lab's record and runs them through the plant alone, one
+//! parameter set per window, as an identification's residuals need (`heli_cosim::replay`).
 #![forbid(unsafe_code)]
 
+use heli_cosim::replay::{self, Window};
 use heli_cosim::scenario::RunSpec;
 use heli_cosim::study::{self, METRICS};
 use heli_cosim::{Pair, fmu::Fmu};
@@ -156,9 +159,91 @@ impl Engine {
     }
 }
 
+/// The plant FMU and the windows of a record (times, Vp, Vy), kept on the Rust side so that
+/// each evaluation passes only the parameters.
+#[pyclass(module = "heli2dof_native")]
+struct Replay {
+    plant: Fmu,
+    windows: Vec<Window>,
+}
+
+/// Window tuple as Python gives it: (times, Vp, Vy).
+type WindowData = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+#[pymethods]
+impl Replay {
+    #[new]
+    fn new(plant: PathBuf, windows: Vec<WindowData>) -> PyResult<Self> {
+        Ok(Self {
+            plant: Fmu::load(&plant).map_err(PyValueError::new_err)?,
+            windows: windows
+                .into_iter()
+                .map(|(time, vp, vy)| Window { time, vp, vy })
+                .collect(),
+        })
+    }
+
+    /// How many windows it holds.
+    fn __len__(&self) -> usize {
+        self.windows.len()
+    }
+
+    /// Run each `(window, values)` of `jobs` (a window's index and a dict of plant names to
+    /// numbers: one window may run with several value sets, as a Jacobian's columns do) and
+    /// return `(message, theta, psi)` per job: the message empty on success, the FMU's message
+    /// (and no angles) when it refused the values or failed on the way.
+    fn run(
+        &self,
+        py: Python<'_>,
+        jobs: &Bound<'_, PyAny>,
+    ) -> PyResult<Vec<(String, Vec<f64>, Vec<f64>)>> {
+        let jobs: Vec<(usize, BTreeMap<String, Value>)> = jobs
+            .try_iter()?
+            .map(|j| {
+                let j = j?;
+                let (i, d): (usize, Bound<'_, PyAny>) = j.extract()?;
+                if i >= self.windows.len() {
+                    return Err(PyValueError::new_err(format!(
+                        "window {i}: there are {} windows",
+                        self.windows.len()
+                    )));
+                }
+                let d = d
+                    .cast::<PyDict>()
+                    .map_err(|_| PyTypeError::new_err("each value set must be a dict"))?;
+                let vals = d
+                    .iter()
+                    .map(|(k, v)| {
+                        let k: String = k.extract()?;
+                        let v = value(&k, &v)?;
+                        Ok((k, v))
+                    })
+                    .collect::<PyResult<_>>()?;
+                Ok((i, vals))
+            })
+            .collect::<PyResult<_>>()?;
+        let (plant, windows) = (&self.plant, &self.windows);
+        Ok(py.detach(|| {
+            jobs.iter()
+                .map(|(i, vals)| {
+                    let r = windows
+                        .get(*i)
+                        .ok_or_else(|| format!("window {i} out of range"))
+                        .and_then(|w| replay::replay(plant, vals, w));
+                    match r {
+                        Ok(a) => (String::new(), a.theta, a.psi),
+                        Err(e) => (e, Vec::new(), Vec::new()),
+                    }
+                })
+                .collect()
+        }))
+    }
+}
+
 #[pymodule]
 fn heli2dof_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Engine>()?;
+    m.add_class::<Replay>()?;
     m.add("METRICS", METRICS.to_vec())?;
     m.add("BOUND_ANGLE", study::BOUND_ANGLE)?;
     Ok(())

@@ -110,6 +110,18 @@ fn initial_state(v: &Values) -> PlantState {
     }
 }
 
+/// The motors' lag states at the start: `Vp_lag0`, `Vy_lag0` (a run that starts mid-flight, as
+/// an identification window does), 0 on an axis without lag, whose state is unused.
+fn write_lag0(v: &mut Values, act: &Actuator) {
+    for (axis, (state, start)) in [(vr::VP_LAG, vr::VP_LAG0), (vr::VY_LAG, vr::VY_LAG0)]
+        .into_iter()
+        .enumerate()
+    {
+        let w0 = if act.tau[axis] > 0.0 { v.r(start) } else { 0.0 };
+        v.set_r(state, w0);
+    }
+}
+
 fn write_state(v: &mut Values, s: &PlantState) {
     v.set_block(STEP_BLOCK, [s.x.x, s.x.y, s.dx.x, s.dx.y]);
 }
@@ -275,6 +287,12 @@ impl FmuModel for Plant {
         {
             return Err("initial state is not finite".into());
         }
+        let lag0 = [v.r(vr::VP_LAG0), v.r(vr::VY_LAG0)];
+        if !lag0.iter().all(|w| w.is_finite()) {
+            return Err(format!(
+                "Vp_lag0, Vy_lag0 = {lag0:?}: the motors' initial lag states must be finite"
+            ));
+        }
         let act = actuator(v);
         act.validate()?;
         let stop = pitch_stop(v);
@@ -312,8 +330,7 @@ impl FmuModel for Plant {
             stop_hits: 0,
         };
         write_state(v, &s0);
-        v.set_r(vr::VP_LAG, 0.0);
-        v.set_r(vr::VY_LAG, 0.0);
+        write_lag0(v, &self.act);
         v.set_i(vr::STOP_HITS, 0);
         log.event(format!(
             "initialized: {method:?}, h_max = {} s, parameters {p:?}; rig: {act:?}, {stop:?}, encoder counts {:?}, noise std {std:?} (seed {seed})",
@@ -340,9 +357,8 @@ impl FmuModel for Plant {
         let fresh;
         let act = if ctx.initializing {
             write_state(v, &initial_state(v));
-            v.set_r(vr::VP_LAG, 0.0);
-            v.set_r(vr::VY_LAG, 0.0);
             fresh = actuator(v);
+            write_lag0(v, &fresh);
             &fresh
         } else {
             &self.act
@@ -647,6 +663,35 @@ mod tests {
                 assert_eq!(va.r(r).to_bits(), vb.r(r).to_bits(), "rig {rig}, vr {r}");
             }
         }
+    }
+
+    #[test]
+    fn the_motors_start_from_their_given_lag_states_and_an_axis_without_lag_ignores_it() {
+        // Pitch with a lag started at its held input stays there; yaw has no lag, so its
+        // Vy_lag0 is ignored and its state stays the unused 0.
+        let (mut p, mut v) =
+            initialized(&[(vr::TAU_P, 0.02), (vr::VP_LAG0, 5.0), (vr::VY_LAG0, 3.0)]);
+        assert_eq!((v.r(vr::VP_LAG), v.r(vr::VY_LAG)), (5.0, 0.0));
+        v.set_r(vr::VP, 5.0);
+        p.do_step(&mut v, 0.0, 1e-3, &mut Log::default()).unwrap();
+        assert!((v.r(vr::VP_LAG) - 5.0).abs() < 1e-12, "{}", v.r(vr::VP_LAG));
+        assert_eq!(v.r(vr::VY_LAG), 0.0);
+        // At rest by default: the same input makes the state rise from 0.
+        let (mut q, mut w) = initialized(&[(vr::TAU_P, 0.02)]);
+        w.set_r(vr::VP, 5.0);
+        q.do_step(&mut w, 0.0, 1e-3, &mut Log::default()).unwrap();
+        let rest = 5.0 * (1.0 - (-1e-3_f64 / 0.02).exp());
+        assert!((w.r(vr::VP_LAG) - rest).abs() < 1e-9, "{}", w.r(vr::VP_LAG));
+    }
+
+    #[test]
+    fn a_lag_state_that_is_not_finite_is_refused_at_initialization() {
+        let mut v = Values::from_start(md::VARIABLES);
+        v.set_r(vr::VP_LAG0, f64::NAN);
+        let err = Plant::new()
+            .initialize(&mut v, 0.0, &mut Log::default())
+            .unwrap_err();
+        assert!(err.contains("Vp_lag0"), "{err}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 """The `heli2dof` command: `heli2dof scenarios ...` (the paper's scenarios, the report),
 `heli2dof study SPEC.toml ...` (robustness studies on Dask), `heli2dof tune SPEC.toml ...` (robust
-tuning of the gains on Dask), `heli2dof limit ...` (the physical limit of the tracking on the rig)
-and `heli2dof ssp FILE.ssp ...` (run an SSP with our fixed-step master)."""
+tuning of the gains on Dask), `heli2dof limit ...` (the physical limit of the tracking on the rig),
+`heli2dof identify SPEC.toml ...` (the plant calibrated to a lab's records, on Dask) and `heli2dof ssp FILE.ssp ...` (run an SSP with our fixed-step master)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ COMMANDS = {
     "study": "a robustness study over the FMUs on Dask: Monte Carlo, maps, Sobol indices (heli2dof study --help)",
     "tune": "robust tuning of the controller's gains and options over the FMUs (heli2dof tune --help)",
     "limit": "the least tracking error any controller could reach on the rig (heli2dof limit --help)",
+    "identify": "fit the plant's parameters to a lab's recorded experiments (heli2dof identify --help)",
     "ssp": "run an SSP of Co-Simulation FMUs with a fixed-step master (heli2dof ssp --help)",
 }
 
@@ -40,6 +41,10 @@ def main(argv: list[str] | None = None) -> int:
         from .limit.cli import main as limit
 
         return limit(rest, prog="heli2dof limit")
+    if cmd == "identify":
+        from .identify.cli import main as identify
+
+        return identify(rest, prog="heli2dof identify")
     if cmd == "ssp":
         from .masters.sspmaster import main as ssp
 
