@@ -17,7 +17,7 @@ FLOORS = [
     {"scenarios"},
     {"limit"},
     {"study"},
-    {"tune"},
+    {"tune", "identify"},
     {"bench", "dist"},
     {"cli", "__main__", "__init__"},
 ]

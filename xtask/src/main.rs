@@ -106,6 +106,18 @@ enum Cmd {
         )]
         args: Vec<String>,
     },
+    /// Build the FMUs and fit the plant's parameters to a lab's recorded experiments on Dask (the
+    /// arguments are those of `heli2dof identify`: SPEC.toml or a shipped identification, --out
+    /// DIR, --scheduler; `cargo xtask identify --help` lists them)
+    #[command(disable_help_flag = true)]
+    Identify {
+        #[arg(
+            trailing_var_arg = true,
+            allow_hyphen_values = true,
+            value_name = "ARGS"
+        )]
+        args: Vec<String>,
+    },
     /// Build the FMUs and compute the physical limit of the tracking on the rig (the arguments are
     /// those of `heli2dof limit`: --out DIR, --variant, --scenarios, --measures, --stop-time;
     /// `cargo xtask limit --help` lists them)
@@ -214,6 +226,7 @@ fn main() -> ExitCode {
         Cmd::Study { args } => dask_job("study", &args),
         Cmd::Tune { args } => dask_job("tune", &args),
         Cmd::Limit { args } => limit(&args),
+        Cmd::Identify { args } => dask_job("identify", &args),
         Cmd::Cosim { args } => cosim(&args),
         Cmd::Bench { reps } => bench(reps),
     };

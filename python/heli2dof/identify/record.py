@@ -69,7 +69,7 @@ def read(name: str, path: Path, vp_max: float, vy_max: float) -> Record:
     for c, x in zip(REQUIRED, (t, vp, vy, theta, psi)):
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
-            raise UsageError(f"{where}: line {bad[0] + 2}, column {c} = {x[bad[0]]}: not a finite number "
+            raise UsageError(f"{where}: line {bad[0] + 2}, column {c} = {float(x[bad[0]])}: not a finite number "
                              f"({bad.size} such value{'s' if bad.size > 1 else ''} in the column)")
     if len(t) < MIN_SAMPLES:
         raise UsageError(f"{where}: {len(t)} samples; at least {MIN_SAMPLES} are needed")
@@ -77,20 +77,20 @@ def read(name: str, path: Path, vp_max: float, vy_max: float) -> Record:
     back = np.flatnonzero(d <= 0)
     if back.size:
         k = back[0]
-        raise UsageError(f"{where}: line {k + 3}: time {t[k + 1]!r} s does not come after {t[k]!r} s; "
+        raise UsageError(f"{where}: line {k + 3}: time {float(t[k + 1])!r} s does not come after {float(t[k])!r} s; "
                          "the times must increase")
     med = float(np.median(d))
     gaps = np.flatnonzero(d > GAP_FACTOR * med)
     if gaps.size:
         k = gaps[0]
-        raise UsageError(f"{where}: a gap of {d[k]:.6g} s after t = {t[k]!r} s (line {k + 2}), against a sample "
+        raise UsageError(f"{where}: a gap of {d[k]:.6g} s after t = {float(t[k])!r} s (line {k + 2}), against a sample "
                          f"interval of {med:.6g} s ({gaps.size} gap{'s' if gaps.size > 1 else ''}); "
                          f"split the record into experiments at its gaps")
     for c, x, lim in (("Vp", vp, vp_max), ("Vy", vy, vy_max)):
         over = np.flatnonzero(np.abs(x) > lim * (1 + 1e-9))
         if over.size:
             k = over[0]
-            raise UsageError(f"{where}: line {k + 2}, {c} = {x[k]!r} V is beyond the amplifier's {lim:g} V "
+            raise UsageError(f"{where}: line {k + 2}, {c} = {float(x[k])!r} V is beyond the amplifier's {lim:g} V "
                              f"({'Vp_max' if c == 'Vp' else 'Vy_max'}); a rig cannot have applied it")
     return Record(name, path, t, vp, vy, theta, psi)
 
@@ -103,12 +103,6 @@ def write(path: Path, time: np.ndarray, vp: np.ndarray, vy: np.ndarray, theta: n
         for row in zip(time, vp, vy, theta, psi):
             w.writerow([repr(float(x)) if math.isfinite(x) else "nan" for x in row])
 
-
-
-def grid_phase(angle: np.ndarray, q: float) -> float:
-    """The phase of an encoder's grid of step q in its readings: their circular mean modulo q
-    (additive noise below q/2 does not move it)."""
-    return float(np.angle(np.mean(np.exp(2j * np.pi * angle / q))) / (2 * np.pi) * q)
 
 
 def encoder(angle: np.ndarray, counts: int, phase: float) -> np.ndarray:

@@ -22,7 +22,7 @@ import numpy as np
 
 from .fit import Fit, fit, open_replay
 from .model import Layout, Problem, first_guess, layout, parameter_values
-from .record import encoder, grid_phase
+from .record import encoder
 from .spec import IdentifySpec
 from .stats import COMBINATIONS, Stats, analyse
 
@@ -169,7 +169,6 @@ def identify(spec: IdentifySpec, plant_fmu: Path, nominal: dict[str, float], clu
     r = problem.residuals(x)
     J = problem.jacobian(x, r)
     stats = analyse(lay_s, x, r, J, problem.window_slices(), nominal)
-    values = stats.values.copy()
     boot = np.empty((0, lay.n_params))
     if spec.bootstrap:
         say(f"bootstrap: {spec.bootstrap} parametric replicates (the encoders' bias and the intervals)")
