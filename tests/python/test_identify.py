@@ -96,6 +96,32 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     frag = tomllib.loads((tmp_path / "out" / "tune_fragment.toml").read_text())
     assert frag["variant"] == "identified" and Path(frag["scenario_file"]).is_file()
 
+    # The design, made on the true plant before any record, predicts the fit's intervals (the
+    # Jacobian's, which the design's expected Fisher matrix is the expectation of) within 2x.
+    truth_spec = tmp_path / "truth.toml"
+    lines = []
+    for line in spec.read_text().splitlines():
+        k = line.split("=")[0].strip()
+        if k in TRUTH and "start = " in line:
+            line = f"{k} = {{ start = {TRUTH[k]}," + line.split(",", 1)[1]
+        lines.append(line)
+    truth_spec.write_text("\n".join(lines) + "\n")
+    d = identify(truth_spec, tmp_path / "design", fmu_dir, "--design")
+    assert d.returncode == 0, d.stderr[-2000:]
+    expected = {}
+    for line in (tmp_path / "design" / "design.md").read_text().splitlines():
+        cells = [c.strip() for c in line.split("|")]
+        if len(cells) > 4 and cells[1] in TRUTH and cells[3] not in ("", "not identifiable"):
+            expected[cells[1]] = float(cells[3])
+    assert set(expected) == {p["name"] for p in got["parameters"]}, expected
+    for p in got["parameters"]:
+        assert 0.5 <= p["jacobian_half95"] / expected[p["name"]] <= 2.0, (p, expected[p["name"]])
+    for name in ("move", "sine_slow", "sine_fast"):
+        assert (tmp_path / "design" / "records" / f"{name}.csv").is_file()
+    designed = tomllib.loads((tmp_path / "design" / "identify.toml").read_text())
+    assert [e["file"] for e in designed["experiment"]] == [f"records/{n}.csv" for n in ("move", "sine_slow", "sine_fast")]
+    assert "excite_sine_fast" in tomllib.loads((tmp_path / "design" / "excite.toml").read_text())["variant"]
+
     # The calibrated plant runs in the scenario job.
     s = subprocess.run([sys.executable, "-m", "heli2dof", "scenarios", "--scenario-file", frag["scenario_file"],
                         "--variants", "identified", "--scenarios", "S1", "--laws", "smc", "--out", str(tmp_path / "runs"),
@@ -206,7 +232,7 @@ def test_a_bad_record_is_one_line_and_writes_nothing(fmu_dir: Path, tmp_path: Pa
     ({"m": "Kpp = 0.2"}, (), "fixed.Kpp: also in [estimate]"),
     ({"window": "window = 0.01"}, (), "fit.window = 0.01 s: shorter than 10 samples"),
     ({"role": 'role = "check"'}, (), "experiment[3].role = 'check': not a role"),
-    ({"counts_theta": "counts_theta = -1"}, (), "encoders.counts_theta = -1: expected an integer >= 0"),
+    ({"counts_theta": "counts_theta = -1"}, (), "sensors.counts_theta = -1: expected an integer >= 0"),
     ({"tau_p": "tau_p = { start = 0.02, min = 1e-9, max = 0.2 }"}, (), "a lag is 0 (none) or at least 1e-6 s"),
 ])
 def test_a_bad_spec_is_one_line_and_writes_nothing(fmu_dir: Path, tmp_path: Path, edit: dict[str, str],
@@ -216,6 +242,14 @@ def test_a_bad_spec_is_one_line_and_writes_nothing(fmu_dir: Path, tmp_path: Path
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and says in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_a_design_needs_its_experiments(fmu_dir: Path, tmp_path: Path) -> None:
+    spec = example_spec(tmp_path)
+    spec.write_text(spec.read_text().split("\n[[design]]", 1)[0])
+    r = identify(spec, tmp_path / "out", fmu_dir, "--design")
+    assert r.returncode == 2 and "design: no [[design]] table" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
 
 
 def test_an_unknown_shipped_name_is_one_line(fmu_dir: Path, tmp_path: Path) -> None:

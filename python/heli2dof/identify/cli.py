@@ -16,6 +16,12 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    from .spec import IdentifySpec
+
+Say = Callable[[str], None]
 
 SHIPPED = Path(__file__).resolve().parent.parent / "identifications"
 
@@ -27,7 +33,10 @@ def parser(prog: str) -> argparse.ArgumentParser:
     p = OneLineParser(prog=prog, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("spec", help="identification spec (TOML), or a shipped one: "
                    + ", ".join(sorted(x.parent.name for x in SHIPPED.glob("*/identify.toml"))))
-    p.add_argument("--out", type=Path, help="output folder (default: results/identify-SPECNAME)")
+    p.add_argument("--out", type=Path, help="output folder (default: results/identify-SPECNAME, or design-SPECNAME)")
+    p.add_argument("--design", action="store_true",
+                   help="design the spec's [[design]] experiments instead: the records to expect, the controller "
+                        "settings that make them, the intervals they would give, and the spec to identify them")
     add_cluster_arguments(p)
     add_fmu_arguments(p)
     return p
@@ -69,9 +78,10 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof identify") -> int:
         fmus = read_fmus(args.fmu_dir)
         plant_fmu = args.fmu_dir / "Heli2DofPlant.fmu"
         plant = settable_variables(plant_fmu, "plant")
-        spec = load(path, plant)
+        controller = settable_variables(args.fmu_dir / "Heli2DofController.fmu", "controller")
+        spec = load(path, plant, controller, designing=args.design)
         name = path.parent.name if path.name == "identify.toml" else path.stem
-        out = args.out or Path("results") / f"identify-{name}"
+        out = args.out or Path("results") / f"{'design' if args.design else 'identify'}-{name}"
         check_writable_dir("--out", out)
     except UsageError as e:
         print(f"{prog}: {e}", file=sys.stderr)
@@ -82,6 +92,9 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof identify") -> int:
     from ..study.execute import FmuShipment, connect
     from .report import write
     from .run import identify
+
+    if args.design:
+        return design_main(spec, path, args.fmu_dir, nominal, out, say, prog, t0)
 
     say(f"{spec.title}: {len(spec.fitted)} fitted and {len(spec.validated)} validating experiments, "
         f"{len(spec.estimate)} parameters")
@@ -104,4 +117,29 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof identify") -> int:
     print(f"wrote {out}/identify.md, identify.json, estimates.toml, identified.ssv, tune_fragment.toml and "
           f"{len(spec.experiments)} figures in {time.time() - t0:.0f} s")
     print((out / "identify.md").read_text().split("\n## The experiments", 1)[0])
+    return 0
+
+
+def design_main(spec: "IdentifySpec", path: Path, fmu_dir: Path, nominal: dict[str, float], out: Path, say: "Say",
+                prog: str, t0: float) -> int:
+    """`--design`: the closed-loop runs and the expected Fisher matrix, in this process (a design
+    is a few runs and one Jacobian)."""
+    import heli2dof_native
+
+    from ..cmdline.output import Staging
+    from ..cmdline.signals import INTERRUPTED, terminate_as_interrupt
+    from .design import design, write_design
+
+    say(f"{spec.title}: designing {len(spec.designs)} experiments on the guess of the plant")
+    try:
+        with terminate_as_interrupt(), Staging(out) as st:
+            engine = heli2dof_native.Engine(str(fmu_dir / "Heli2DofPlant.fmu"), str(fmu_dir / "Heli2DofController.fmu"))
+            res = design(spec, fmu_dir / "Heli2DofPlant.fmu", engine, nominal, out)
+            say("writing the design")
+            write_design(st, res, path)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted after {time.time() - t0:.1f} s; nothing was written to {out}/", file=sys.stderr)
+        return INTERRUPTED
+    print(f"wrote {out}/design.md, identify.toml, excite.toml and {len(res.runs)} records in {time.time() - t0:.0f} s")
+    print((out / "design.md").read_text().split("\n## The experiments", 1)[0])
     return 0

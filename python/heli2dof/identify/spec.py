@@ -12,9 +12,14 @@ and what is allowed.
     name = "move"
     file = "move.csv"           # relative to the spec
     initial = { theta0 = -0.5, dtheta0 = 0.0 }   # optional: the known start (else estimated)
-    [encoders]                  # the records' encoders, counts per revolution (0 or absent: exact)
-    counts_theta = 4096
+    [sensors]                   # the records' encoders, counts per revolution (0 or absent: exact),
+    counts_theta = 4096         # and their noise [rad] (what a design expects; a fit measures it)
     counts_psi = 8192
+    noise_theta = 4.4e-4
+    [[design]]                  # `identify --design`: an experiment to run on the rig, our controller
+    name = "sine"               # tracking the reference its settings give, about a hover
+    stop_time = 8.0
+    controller = { reference = "sine", sine_amp_theta = 0.2, sine_amp_psi = 0.6, sine_omega = 2.0 }
     [fit]
     window = 0.5                # [s] multiple-shooting window
     starts = 4                  # multi-start: the spec's start and 3 more
@@ -34,8 +39,10 @@ from ..spec.specfile import spec_count, spec_number, spec_table
 from ..spec.validate import UsageError, Variable, check_value, nearest, read_spec
 from .record import Record, read
 
-TOP_KEYS = ("title", "estimate", "fixed", "per_experiment", "experiment", "encoders", "fit")
-ENCODER_KEYS = ("counts_theta", "counts_psi")
+TOP_KEYS = ("title", "estimate", "fixed", "per_experiment", "experiment", "sensors", "fit", "design")
+SENSOR_KEYS = ("counts_theta", "counts_psi", "noise_theta", "noise_psi")
+DESIGN_KEYS = ("name", "stop_time", "law", "controller")
+LAWS = ("smc", "srasmc")
 BOUND_KEYS = ("start", "min", "max")
 EXPERIMENT_KEYS = ("name", "file", "role", "initial")
 FIT_KEYS = ("window", "starts", "bootstrap", "seed")
@@ -49,9 +56,9 @@ FIXABLE = ESTIMABLE + ("Vp_max", "Vy_max", "integrator", "h_max")
 # Not for a replay: it simulates the true angles, without the sensors, the disturbance or the
 # stops (a record that hits a stop is not a record of eq. 1).
 NOT_REPLAYED = {
-    **{k: "the replay simulates the true angles; a record's encoders are described in [encoders]"
+    **{k: "the replay simulates the true angles; the records' encoders and noise are described in [sensors]"
        for k in ("counts_theta", "counts_psi")},
-    **{k: "the replay simulates the true angles; the records' noise is what the residuals measure"
+    **{k: "the replay simulates the true angles; the records' encoders and noise are described in [sensors]"
        for k in ("noise_theta", "noise_psi", "noise_dtheta", "noise_dpsi", "seed")},
     **{k: "an identification record has no modelled disturbance" for k in ("d_amp_theta", "d_amp_psi", "d_omega")},
     **{k: "the replay has no stops: cut a record where the beam hits one" for k in ("pitch_stop", "theta_min", "theta_max",
@@ -82,6 +89,16 @@ class Experiment:
 
 
 @dataclass(frozen=True)
+class Design:
+    """An experiment to design: the lab's controller (ours) tracking a reference about a hover."""
+
+    name: str
+    stop_time: float
+    law: str
+    controller: dict[str, Any]
+
+
+@dataclass(frozen=True)
 class IdentifySpec:
     path: Path
     title: str
@@ -89,6 +106,8 @@ class IdentifySpec:
     fixed: dict[str, Any]
     experiments: tuple[Experiment, ...]
     counts: tuple[int, int]
+    noise: tuple[float, float]
+    designs: tuple[Design, ...]
     window: float
     starts: int
     bootstrap: int
@@ -135,8 +154,9 @@ def _estimated(name: str, v: Any, var: Variable) -> tuple[float, float, float]:
     return start, lo, hi
 
 
-def load(path: Path, plant: dict[str, Variable]) -> IdentifySpec:
-    """The spec in `path`, checked against the plant FMU's variables (`plant`) and its records."""
+def load(path: Path, plant: dict[str, Variable], controller: dict[str, Variable], designing: bool = False) -> IdentifySpec:
+    """The spec in `path`, checked against the FMUs' variables and its records (not read when
+    `designing`: a design makes the records)."""
     d = read_spec(path, "identification spec")
     spec_table("identification spec", d, TOP_KEYS)
     title = d.get("title", path.stem)
@@ -167,8 +187,30 @@ def load(path: Path, plant: dict[str, Variable]) -> IdentifySpec:
     window = spec_number("fit.window", fit.get("window", 0.5))
     starts = spec_count("fit.starts", fit.get("starts", 4), 1)
     bootstrap = spec_count("fit.bootstrap", fit.get("bootstrap", 8), 0)
-    enc = spec_table("encoders", d.get("encoders", {}), ENCODER_KEYS)
-    counts = tuple(spec_count(f"encoders.{k}", enc.get(k, 0), 0) for k in ENCODER_KEYS)
+    sens = spec_table("sensors", d.get("sensors", {}), SENSOR_KEYS)
+    counts = tuple(spec_count(f"sensors.{k}", sens.get(k, 0), 0) for k in SENSOR_KEYS[:2])
+    noise = tuple(spec_number(f"sensors.{k}", sens.get(k, 0.0)) for k in SENSOR_KEYS[2:])
+    for k, c in zip(SENSOR_KEYS, (*counts, *noise)):
+        check_value(f"sensors.{k}", plant[k], c)
+    designs = []
+    if not isinstance(d.get("design", []), list):
+        raise UsageError("design: expected [[design]] tables (an array of tables), got a single table")
+    for i, e in enumerate(d.get("design", [])):
+        where = f"design[{i}]"
+        e = spec_table(where, e, DESIGN_KEYS)
+        name = e.get("name", f"design{i + 1}")
+        if not isinstance(name, str) or not name.isidentifier():
+            raise UsageError(f"{where}.name = {name!r}: expected a name of letters, digits and _")
+        stop = spec_number(f"{where}.stop_time", e.get("stop_time", 8.0))
+        if not window <= stop <= 600:
+            raise UsageError(f"{where}.stop_time = {stop:g} s: allowed {window:g} (fit.window) to 600 s")
+        law = e.get("law", "smc")
+        if law not in LAWS:
+            raise UsageError(f"{where}.law = {law!r}: not a law{nearest(str(law), LAWS)}; allowed: {', '.join(LAWS)}")
+        ctrl = spec_table(f"{where}.controller", e.get("controller", {}), tuple(controller))
+        for k, v in ctrl.items():
+            check_value(f"{where}.controller.{k}", controller[k], v)
+        designs.append(Design(name, stop, law, dict(ctrl)))
     seed = spec_count("fit.seed", fit.get("seed", 1), 0)
     if starts > MAX_STARTS:
         raise UsageError(f"fit.starts = {starts}: at most {MAX_STARTS}")
@@ -179,7 +221,11 @@ def load(path: Path, plant: dict[str, Variable]) -> IdentifySpec:
         return float(fixed.get(name, plant[name].start))
 
     exps_raw = d.get("experiment", [])
-    if not isinstance(exps_raw, list) or not exps_raw:
+    if designing:
+        if not designs:
+            raise UsageError("design: no [[design]] table; --design needs the experiments to design")
+        exps_raw = []
+    elif not isinstance(exps_raw, list) or not exps_raw:
         raise UsageError("experiment: no experiment; expected [[experiment]] tables with name and file")
     experiments: list[Experiment] = []
     names: set[str] = set()
@@ -203,11 +249,11 @@ def load(path: Path, plant: dict[str, Variable]) -> IdentifySpec:
             raise UsageError(f"{where}: the record lasts {rec.duration:g} s, shorter than fit.window = {window:g} s; "
                              "a record must hold at least one window")
         experiments.append(Experiment(rec, role, initial))
-    if not any(e.role == "fit" for e in experiments):
+    if not designing and not any(e.role == "fit" for e in experiments):
         raise UsageError("experiment: every experiment validates; at least one must have role = \"fit\"")
-    dts = [e.record.dt for e in experiments]
+    dts = [e.record.dt for e in experiments] or [2e-3]
     if window < 10 * max(dts):
         raise UsageError(f"fit.window = {window:g} s: shorter than 10 samples of the coarsest record ({max(dts):g} s); "
                          "a window must hold enough samples to fit its own start")
-    return IdentifySpec(path, title, tuple(estimate), fixed, tuple(experiments), (counts[0], counts[1]), window, starts,
-                        bootstrap, seed, d)
+    return IdentifySpec(path, title, tuple(estimate), fixed, tuple(experiments), (counts[0], counts[1]),
+                        (noise[0], noise[1]), tuple(designs), window, starts, bootstrap, seed, d)

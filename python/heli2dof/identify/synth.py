@@ -45,11 +45,13 @@ EXPERIMENTS = (
 )
 
 
-def run(engine: Any, truth: dict[str, float], ex: Experiment, law: str = "smc") -> dict[str, np.ndarray]:
-    """One experiment through the FMUs: the record's columns at the controller's samples."""
-    plant = {**RIG, **truth, "seed": ex.seed}
+def run(engine: Any, truth: dict[str, float], ex: Experiment, law: str = "smc", rig: dict[str, Any] = RIG,
+        states: bool = False) -> dict[str, np.ndarray]:
+    """One experiment through the FMUs: the record's columns at the controller's samples (with
+    `states`, the plant's true states too)."""
+    plant = {**rig, **truth, "seed": ex.seed}
     nominal = {f"{k}_nom": v for k, v in truth.items() if k in EQ1}
-    controller = {"Vp_max": RIG["Vp_max"], "Vy_max": RIG["Vy_max"], "sample_period": SAMPLE_PERIOD,
+    controller = {"Vp_max": plant["Vp_max"], "Vy_max": plant["Vy_max"], "sample_period": SAMPLE_PERIOD,
                   "velocity_source": "filtered", "velocity_cutoff": 20.0, "velocity_damping": 0.85,
                   **nominal, **ex.controller}
     cols, _ = engine.simulate({"law": law, "step": STEP, "stop_time": ex.stop_time, "plant": plant,
@@ -57,8 +59,11 @@ def run(engine: Any, truth: dict[str, float], ex: Experiment, law: str = "smc") 
     c = dict(cols)
     every = int(round(SAMPLE_PERIOD / STEP))
     pick = slice(0, None, every)
-    return {"time": np.asarray(c["time"])[pick], "Vp": np.asarray(c["Vp"])[pick], "Vy": np.asarray(c["Vy"])[pick],
-            "theta": np.asarray(c["theta_meas"])[pick], "psi": np.asarray(c["psi_meas"])[pick]}
+    out = {"time": np.asarray(c["time"])[pick], "Vp": np.asarray(c["Vp"])[pick], "Vy": np.asarray(c["Vy"])[pick],
+           "theta": np.asarray(c["theta_meas"])[pick], "psi": np.asarray(c["psi_meas"])[pick]}
+    if states:
+        out.update({f"true_{k}": np.asarray(c[k])[pick] for k in ("theta", "psi", "dtheta", "dpsi")})
+    return out
 
 
 def write_records(engine: Any, truth: dict[str, float], out: Path,
