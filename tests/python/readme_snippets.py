@@ -20,10 +20,10 @@ RUNNABLE = ("sh", "python")
 # Every document with snippets, in the order a reader runs them: the README's default job first
 # (the later pages read its results/).
 DOCS = ("README.md", "docs/scenarios.md", "docs/using.md", "docs/interfaces.md", "docs/platforms.md",
-        "docs/rig-effects.md", "docs/studies.md", "docs/tuning.md")
-# The documents another file runs (test_readme_studies.py, test_readme_tuning.py); the rest are
-# test_readme.py's.
-APART = ("docs/studies.md", "docs/tuning.md")
+        "docs/rig-effects.md", "docs/studies.md", "docs/tuning.md", "docs/identify.md")
+# The documents another file runs (test_readme_studies.py, test_readme_tuning.py,
+# test_readme_identify.py); the rest are test_readme.py's.
+APART = ("docs/studies.md", "docs/tuning.md", "docs/identify.md")
 
 
 def snippets(docs: tuple[str, ...] | None = None, apart: bool = False) -> list[tuple[str, str, str]]:

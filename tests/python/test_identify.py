@@ -93,8 +93,16 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     variant = tomllib.loads((tmp_path / "out" / "estimates.toml").read_text())["variant"]["identified"]
     assert variant["plant"]["m"] == 1.3872 and variant["controller"]["Kpp_nom"] == variant["plant"]["Kpp"]
     assert 'name="plant.Kpp"' in (tmp_path / "out" / "identified.ssv").read_text()
-    frag = tomllib.loads((tmp_path / "out" / "tune_fragment.toml").read_text())
-    assert frag["variant"] == "identified" and Path(frag["scenario_file"]).is_file()
+    tune = tomllib.loads((tmp_path / "out" / "tune.toml").read_text())
+    assert tune["variant"] == "identified" and tune["scenario_file"] == "estimates.toml" and Path(tune["extends"]).is_file()
+    # The tuning takes it: its spec is checked against the FMUs and the calibrated variant's runs.
+    from heli2dof.spec.validate import Catalogue
+    from heli2dof.tune.spec import load_spec
+
+    cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
+    for law in load_spec(tmp_path / "out" / "tune.toml", cat, ROOT / "python" / "heli2dof" / "spec" / "scenarios.toml"):
+        assert law.variant == "identified" and len(law.base) == 4 and law.uncertainty_n == 0
+        assert all(r.plant["Kpp"] == variant["plant"]["Kpp"] for r in law.base)
 
     # The design, made on the true plant before any record, predicts the fit's intervals (the
     # Jacobian's, which the design's expected Fisher matrix is the expectation of) within 2x.
@@ -123,7 +131,7 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     assert "excite_sine_fast" in tomllib.loads((tmp_path / "design" / "excite.toml").read_text())["variant"]
 
     # The calibrated plant runs in the scenario job.
-    s = subprocess.run([sys.executable, "-m", "heli2dof", "scenarios", "--scenario-file", frag["scenario_file"],
+    s = subprocess.run([sys.executable, "-m", "heli2dof", "scenarios", "--scenario-file", str(tmp_path / "out" / "estimates.toml"),
                         "--variants", "identified", "--scenarios", "S1", "--laws", "smc", "--out", str(tmp_path / "runs"),
                         "--csv", "none", "--no-progress", "--fmu-dir", str(fmu_dir)], capture_output=True, text=True,
                        timeout=600, cwd=ROOT)

@@ -7,7 +7,7 @@ own fitted starts (multiple shooting: the pitch is open-loop unstable and the ya
 scipy's least_squares fits every start of the multi-start on a local Dask cluster (or
 --scheduler's), and a parametric bootstrap takes the encoders' bias off and gives the intervals.
 Writes DIR/identify.md, identify.json, estimates.toml (a scenario variant `identified`),
-identified.ssv, tune_fragment.toml and a figure per experiment, all or nothing. A bad spec,
+identified.ssv, tune.toml and a figure per experiment, all or nothing. A bad spec,
 record or argument is one line on stderr and exit status 2, before any work starts."""
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof identify") -> int:
     finally:
         if cluster is not None:
             cluster.close()
-    print(f"wrote {out}/identify.md, identify.json, estimates.toml, identified.ssv, tune_fragment.toml and "
+    print(f"wrote {out}/identify.md, identify.json, estimates.toml, identified.ssv, tune.toml and "
           f"{len(spec.experiments)} figures in {time.time() - t0:.0f} s")
     print((out / "identify.md").read_text().split("\n## The experiments", 1)[0])
     return 0

@@ -1,8 +1,7 @@
 """What an identification writes: identify.md (the estimates with their intervals, what the data
 determine and what they do not, the fit and the validation), identify.json, estimates.toml (the
 calibrated plant as a scenario variant `identified`, the controller's model set to it),
-identified.ssv (the same as an SSP parameter set), tune_fragment.toml (what a tuning spec takes
-to tune on it) and a figure per experiment."""
+identified.ssv (the same as an SSP parameter set), tune.toml (a tuning spec that tunes on it) and a figure per experiment."""
 
 from __future__ import annotations
 
@@ -109,7 +108,7 @@ def markdown(res: Result) -> str:
           f"- `estimates.toml`: a scenario variant `{VARIANT}` (the plant's values, and the controller's model set to "
           "them): `cargo xtask scenarios --scenario-file DIR/estimates.toml --variants identified`.",
           "- `identified.ssv`: the same values as an SSP parameter set.",
-          "- `tune_fragment.toml`: the two lines a tuning spec takes to tune on the calibrated plant.", ""]
+          "- `tune.toml`: a tuning spec on the calibrated plant: `cargo xtask tune DIR/tune.toml`.", ""]
     return "\n".join(L)
 
 
@@ -202,9 +201,17 @@ def write(st: Staging, res: Result, plant_fmu: Path, controller_fmu: Path, spec:
     ssv = {f"plant.{k}": v for k, v in vals.items()}
     ssv.update({f"controller.{k}_nom": v for k, v in vals.items() if k in EQ1})
     st.path("identified.ssv").write_text(parameter_set(VARIANT, mds, ssv))
-    st.path("tune_fragment.toml").write_text(
-        "# Tune on the calibrated plant: put these in a tuning spec (the path is relative to that spec; this one is\n"
-        "# absolute, so it works from anywhere).\n"
-        f'scenario_file = "{(st.out_dir / "estimates.toml").resolve()}"\nvariant = "{VARIANT}"\n')
+    tunings = Path(__file__).resolve().parent.parent / "tunings"
+    st.path("tune.toml").write_text(
+        "# The shipped laboratory-rig tuning (a tenth of its budget) on the calibrated plant:\n"
+        "# `cargo xtask tune DIR/tune.toml`. Edit freely; `extends` layers this file over the shipped one.\n"
+        f'extends = "{tunings / "laboratory_rig_quick.toml"}"\n'
+        f'title = "SRASMC and SMC on the calibrated plant ({spec.title})"\n'
+        'scenario_file = "estimates.toml"\n'
+        f'variant = "{VARIANT}"\n\n'
+        "# The shipped tuning's +-20 % samples scale the plant FMU's start values (the paper's), which the\n"
+        "# calibrated plant's own values override: they would all be the calibrated plant. The intervals in\n"
+        "# identify.md say how far the calibrated plant can be trusted.\n"
+        "[uncertainty]\nn = 0\n")
     for e in spec.experiments:
         figure(res, e.record.name, st.path(f"fit_{e.record.name}.png"))

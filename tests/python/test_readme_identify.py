@@ -1,0 +1,32 @@
+"""docs/identify.md's snippets, run exactly as printed (beside test_readme.py): the lab's
+workflow on the shipped example, the design, the identification with its multi-start and
+bootstrap, a short tuning on the calibrated plant, and the scenario job on it."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from readme_snippets import run, scratch, snippets
+
+# About 110 s on 2 cores: started first (conftest.py).
+pytestmark = pytest.mark.long(110)
+
+
+def test_the_lab_workflow_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
+    project = scratch(tmp_path / "project")
+    assert run(snippets(("docs/identify.md",)), project) >= 1
+    target = project / "target"
+    assert "13 of 13 parameters identifiable" in (target / "demo-design" / "design.md").read_text()
+    got = json.loads((target / "demo-identify" / "identify.json").read_text())
+    assert len(got["starts"]) == 3 and len(got["bootstrap"]) == 8 and all(p["identifiable"] for p in got["parameters"])
+    # The page's table is this run's.
+    page = (Path(__file__).resolve().parents[2] / "docs" / "identify.md").read_text()
+    for p in got["parameters"]:
+        assert f"| {p['name']} | " in page and f" | {p['estimate']:.5g} | " in page, p
+    assert tomllib.loads((target / "demo-identify-tune" / "tuned.toml").read_text())["variant"]
+    runs = json.loads((target / "demo-calibrated" / "metrics.json").read_text())["runs"]
+    assert [r["run"] for r in runs] == ["S1_identified_smc"] and runs[0]["bounded"]
