@@ -169,6 +169,8 @@ struct Replay {
 
 /// Window tuple as Python gives it: (times, Vp, Vy).
 type WindowData = (Vec<f64>, Vec<f64>, Vec<f64>);
+/// A replay's outcome: (message, theta, psi), the message empty on success.
+type Replayed = (String, Vec<f64>, Vec<f64>);
 
 #[pymethods]
 impl Replay {
@@ -192,11 +194,7 @@ impl Replay {
     /// numbers: one window may run with several value sets, as a Jacobian's columns do) and
     /// return `(message, theta, psi)` per job: the message empty on success, the FMU's message
     /// (and no angles) when it refused the values or failed on the way.
-    fn run(
-        &self,
-        py: Python<'_>,
-        jobs: &Bound<'_, PyAny>,
-    ) -> PyResult<Vec<(String, Vec<f64>, Vec<f64>)>> {
+    fn run(&self, py: Python<'_>, jobs: &Bound<'_, PyAny>) -> PyResult<Vec<Replayed>> {
         let jobs: Vec<(usize, BTreeMap<String, Value>)> = jobs
             .try_iter()?
             .map(|j| {

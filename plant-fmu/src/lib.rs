@@ -113,11 +113,11 @@ fn initial_state(v: &Values) -> PlantState {
 /// The motors' lag states at the start: `Vp_lag0`, `Vy_lag0` (a run that starts mid-flight, as
 /// an identification window does), 0 on an axis without lag, whose state is unused.
 fn write_lag0(v: &mut Values, act: &Actuator) {
-    for (axis, (state, start)) in [(vr::VP_LAG, vr::VP_LAG0), (vr::VY_LAG, vr::VY_LAG0)]
-        .into_iter()
-        .enumerate()
-    {
-        let w0 = if act.tau[axis] > 0.0 { v.r(start) } else { 0.0 };
+    for (tau, state, start) in [
+        (act.tau.x, vr::VP_LAG, vr::VP_LAG0),
+        (act.tau.y, vr::VY_LAG, vr::VY_LAG0),
+    ] {
+        let w0 = if tau > 0.0 { v.r(start) } else { 0.0 };
         v.set_r(state, w0);
     }
 }

@@ -48,6 +48,17 @@ def example_spec(tmp: Path, edit: dict[str, str] | None = None, drop: tuple[str,
     return p
 
 
+def truth_starts(text: str) -> str:
+    """A spec's text with every estimate starting at its true value."""
+    lines = []
+    for line in text.splitlines():
+        k = line.split("=")[0].strip()
+        if k in TRUTH and "start = " in line:
+            line = f"{k} = {{ start = {TRUTH[k]}," + line.split(",", 1)[1]
+        lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
 def ratio_truth(name: str) -> float:
     from heli2dof.identify.stats import COMBINATIONS
 
@@ -107,13 +118,7 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     # The design, made on the true plant before any record, predicts the fit's intervals (the
     # Jacobian's, which the design's expected Fisher matrix is the expectation of) within 2x.
     truth_spec = tmp_path / "truth.toml"
-    lines = []
-    for line in spec.read_text().splitlines():
-        k = line.split("=")[0].strip()
-        if k in TRUTH and "start = " in line:
-            line = f"{k} = {{ start = {TRUTH[k]}," + line.split(",", 1)[1]
-        lines.append(line)
-    truth_spec.write_text("\n".join(lines) + "\n")
+    truth_spec.write_text(truth_starts(spec.read_text()))
     d = identify(truth_spec, tmp_path / "design", fmu_dir, "--design")
     assert d.returncode == 0, d.stderr[-2000:]
     expected = {}
@@ -167,6 +172,32 @@ def test_without_the_mass_the_scale_is_found_undetermined_and_the_ratios_are_not
         assert c["half95"] is not None, c  # the ratios are determined
     md = (tmp_path / "out" / "identify.md").read_text()
     assert "**Not identifiable from these records:**" in md and "not identifiable" in md
+
+
+def test_a_parameter_per_experiment_and_a_known_start(fmu_dir: Path, tmp_path: Path) -> None:
+    """The yaw motor's lag fitted once per experiment (each is the true 50 ms), and the move's
+    known start (at rest, level) held instead of fitted. From the true values: from the paper's,
+    the move's first window, held at rest, drags a single start into a far minimum (31 mrad),
+    where a free start lets the fit through; the multi-start is the remedy, and not this test's
+    subject."""
+    spec = example_spec(tmp_path, {"bootstrap": "bootstrap = 0", "starts": "starts = 1"})
+    # per_experiment is a top-level key: before the first table.
+    text = truth_starts(spec.read_text()).replace("[estimate]\n", 'per_experiment = ["tau_y"]\n\n[estimate]\n', 1)
+    text = text.replace('name = "move"\n', 'name = "move"\ninitial = { theta0 = 0.0, psi0 = 0.0, dtheta0 = 0.0, dpsi0 = 0.0 }\n', 1)
+    spec.write_text(text)
+    r = identify(spec, tmp_path / "out", fmu_dir, "--workers", "1")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "92 start values" in r.stderr  # 24 windows x 4, less the move's first four
+    got = json.loads((tmp_path / "out" / "identify.json").read_text())
+    assert got["starts"][0]["sigma_rad"][0] < 7e-4 and got["starts"][0]["sigma_rad"][1] < 3.5e-4  # the noise floor
+    params = {p["name"]: p for p in got["parameters"]}
+    for i in range(3):
+        p = params[f"tau_y[{i}]"]
+        assert p["identifiable"] and abs(p["estimate"] - 0.05) <= p["half95"] < 1e-3, p
+    assert "tau_y" not in params
+    variant = tomllib.loads((tmp_path / "out" / "estimates.toml").read_text())["variant"]["identified"]
+    mean = np.mean([params[f"tau_y[{i}]"]["estimate"] for i in range(3)])
+    assert math.isclose(variant["plant"]["tau_y"], mean, rel_tol=1e-12)
 
 
 def test_a_window_replayed_from_mid_flight_is_the_closed_loop_run(fmu_dir: Path) -> None:

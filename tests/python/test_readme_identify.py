@@ -28,5 +28,5 @@ def test_the_lab_workflow_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None
     for p in got["parameters"]:
         assert f"| {p['name']} | " in page and f" | {p['estimate']:.5g} | " in page, p
     assert tomllib.loads((target / "demo-identify-tune" / "tuned.toml").read_text())["variant"]
-    runs = json.loads((target / "demo-calibrated" / "metrics.json").read_text())["runs"]
-    assert [r["run"] for r in runs] == ["S1_identified_smc"] and runs[0]["bounded"]
+    runs = {r["run"]: r for r in json.loads((target / "demo-calibrated" / "metrics.json").read_text())["runs"]}
+    assert set(runs) == {"S1_smc", "S1_identified_smc"} and runs["S1_identified_smc"]["bounded"]

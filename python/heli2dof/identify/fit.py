@@ -79,9 +79,12 @@ def solve(problem: Problem, x0: np.ndarray, weights: np.ndarray | None = None, m
         J = problem.jacobian(x, r0)
         return J if weights is None else J * weights[:, None]
 
+    # dogbox, a rectangular trust region within the bounds: on the example it reaches the optimum
+    # in a quarter of the Jacobians of the trust-region-reflective method. It can stall along a
+    # nearly flat direction (a dead band that one record barely crosses, fitted per experiment):
+    # such a fit ends on its evaluation budget, and the report's table of starts says so.
     return least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="dogbox", x_scale=1.0, max_nfev=max_nfev,
                          xtol=1e-8, ftol=1e-8, gtol=1e-8)
-
 
 def fit(plant_fmu: Path, lay: Layout, nominal: dict[str, float], x0: np.ndarray, weights: np.ndarray | None = None,
         replay: Any = None) -> Fit:
