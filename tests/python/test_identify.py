@@ -21,6 +21,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "python" / "heli2dof" / "identifications" / "example_rig"
+# About 200 s on 2 cores (each fit on its own local Dask cluster): started first (conftest.py).
+pytestmark = pytest.mark.long(200)
+
 TRUTH = {"m": 1.3872, "l": 0.186, "Jp": 0.0384, "Dp": 0.800, "Jy": 0.0432, "Dy": 0.318, "Kpp": 0.204, "Kpy": 0.0068,
          "Kyp": 0.0219, "Kyy": 0.072, "tau_p": 0.03, "tau_y": 0.05, "dead_band_p": 0.3, "dead_band_y": 0.6, "g": 9.8}
 
