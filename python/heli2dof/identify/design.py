@@ -30,7 +30,7 @@ from .fit import open_replay
 from .model import Layout, Problem, layout
 from .record import Record, write
 from .spec import Experiment, IdentifySpec
-from .stats import NULL_RATIO, Z95, reduced, relative_scale
+from .stats import Z95, reduced, relative_scale, subspace
 from .synth import Experiment as Run
 from .synth import run
 
@@ -102,21 +102,15 @@ def design(spec: IdentifySpec, plant_fmu: Path, engine: Any, nominal: dict[str, 
 
 def _expected(spec: IdentifySpec, lay: Layout, x: np.ndarray, J: np.ndarray, problem: Problem,
               runs: tuple[Designed, ...], sigma: tuple[float, float], guess: dict[str, float]) -> DesignResult:
-    from .stats import IN_NULL
-
     rel = relative_scale(lay, x)
     unit = np.array([p.scale for p in lay.params])
     Jr = reduced(lay, J, problem.window_slices()) * (rel / unit)
-    _U, S, Vt = np.linalg.svd(Jr, full_matrices=False)
-    ratio = S / S[0]
-    det = ratio >= NULL_RATIO
-    V = Vt.T
     labels = tuple(p.label for p in lay.params)
-    Vn = V[:, ~det]
-    identifiable = np.linalg.norm(Vn, axis=1) < IN_NULL if Vn.size else np.ones(lay.n_params, dtype=bool)
-    cov = (V[:, det] / S[det] ** 2) @ V[:, det].T
-    half = np.where(identifiable, Z95 * np.sqrt(np.clip(np.diag(cov), 0, None)) * rel, np.nan)
-    null = tuple({labels[j]: float(V[j, i]) for j in range(lay.n_params) if abs(V[j, i]) >= 0.01} for i in np.flatnonzero(~det))
+    sub = subspace(Jr, labels)
+    cov = (sub.Vd / sub.Sd**2) @ sub.Vd.T
+    half = np.where(sub.identifiable, Z95 * np.sqrt(np.clip(np.diag(cov), 0, None)) * rel, np.nan)
+    identifiable, ratio = sub.identifiable, sub.ratio
+    null = tuple(d.weights for d in sub.null)
     values = np.array([x[j] * p.scale for j, p in enumerate(lay.params)])
     return DesignResult(spec, runs, labels, values, half, identifiable, ratio, null, sigma, guess)
 

@@ -90,6 +90,32 @@ class Stats:
     sigma: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class Subspace:
+    """What a relative reduced Jacobian determines: its singular values over the largest, the
+    determined directions (Vd, Sd) and the undetermined ones (Vn, `null`), and which parameters
+    no undetermined direction moves."""
+
+    ratio: np.ndarray
+    Vd: np.ndarray
+    Sd: np.ndarray
+    Vn: np.ndarray
+    null: tuple[Direction, ...]
+    identifiable: np.ndarray
+
+
+def subspace(Jr: np.ndarray, labels: tuple[str, ...]) -> Subspace:
+    _U, S, Vt = np.linalg.svd(Jr, full_matrices=False)
+    ratio = S / S[0] if S.size and S[0] > 0 else np.zeros_like(S)
+    det = ratio >= NULL_RATIO
+    V = Vt.T
+    null = tuple(Direction(float(ratio[i]), {labels[j]: float(V[j, i]) for j in range(len(labels)) if abs(V[j, i]) >= 0.01})
+                 for i in np.flatnonzero(~det))
+    Vn = V[:, ~det]
+    identifiable = np.linalg.norm(Vn, axis=1) < IN_NULL if Vn.size else np.ones(len(labels), dtype=bool)
+    return Subspace(ratio, V[:, det], S[det], Vn, null, identifiable)
+
+
 def relative_scale(lay: Layout, x: np.ndarray) -> np.ndarray:
     """Per parameter: the unit of its relative change (its value, or 1e-3 of its scale at 0)."""
     vals = np.array([x[j] * p.scale for j, p in enumerate(lay.params)])
@@ -121,16 +147,10 @@ def analyse(lay: Layout, x: np.ndarray, r: np.ndarray, J: np.ndarray, slices: li
     unit = np.array([p.scale for p in lay.params])
     # d r / d x_j = d r / d p_j * scale_j; per relative change: * rel_j / scale_j.
     Jr = reduced(lay, J, slices) * (rel / unit)
-    U, S, Vt = np.linalg.svd(Jr, full_matrices=False)
-    ratio = S / S[0] if S.size and S[0] > 0 else np.zeros_like(S)
-    det = ratio >= NULL_RATIO
-    V = Vt.T
     labels = tuple(p.label for p in lay.params)
-    null = tuple(Direction(float(ratio[i]), {labels[j]: float(V[j, i]) for j in range(npar) if abs(V[j, i]) >= 0.01})
-                 for i in np.flatnonzero(~det))
-    Vn = V[:, ~det]
-    identifiable = np.linalg.norm(Vn, axis=1) < IN_NULL if Vn.size else np.ones(npar, dtype=bool)
-    Vd, Sd = V[:, det], S[det]
+    sub = subspace(Jr, labels)
+    ratio, identifiable, null, Vn = sub.ratio, sub.identifiable, sub.null, sub.Vn
+    Vd, Sd = sub.Vd, sub.Sd
     # Windows as clusters: A^+ B A^+ with A = Jr^T Jr over the determined subspace and B the sum
     # of each window's score (Jr_w^T r_w) outer itself.
     a_inv = (Vd / Sd**2) @ Vd.T
