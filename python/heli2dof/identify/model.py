@@ -19,7 +19,6 @@ window), and a parameter estimated per experiment moves only its experiment's wi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -278,11 +277,6 @@ class Problem:
         return J
 
 
-def parameter_values(lay: Layout, x: np.ndarray) -> dict[str, float]:
-    """The fitted parameters by label, in their units."""
-    return {p.label: float(x[j] * p.scale) for j, p in enumerate(lay.params)}
-
-
 def noise_levels(lay: Layout, r: np.ndarray, slices: list[slice]) -> tuple[float, float]:
     """Each channel's RMS residual, in rad (the residuals are over the current sigma)."""
     th, ps = [], []
@@ -293,7 +287,3 @@ def noise_levels(lay: Layout, r: np.ndarray, slices: list[slice]) -> tuple[float
         ps.append(seg[n:])
     st, sp = lay.sigma
     return (float(np.sqrt(np.mean(np.concatenate(th) ** 2))) * st, float(np.sqrt(np.mean(np.concatenate(ps) ** 2))) * sp)
-
-
-def finite_or(x: float, default: float) -> float:
-    return x if math.isfinite(x) else default

@@ -21,7 +21,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .fit import Fit, fit, open_replay
-from .model import Layout, Problem, first_guess, layout, parameter_values
+from .model import Layout, Problem, first_guess, layout
 from .record import encoder
 from .spec import IdentifySpec
 from .stats import COMBINATIONS, Stats, analyse
@@ -241,5 +241,3 @@ def values_by_name(res: Result) -> dict[str, float]:
     out.update({k: float(np.mean(v)) for k, v in per.items()})
     return out
 
-
-__all__ = ["Result", "identify", "parameter_values", "values_by_name"]
