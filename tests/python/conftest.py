@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Callable
 
 import pytest
 
@@ -58,19 +59,57 @@ def run_scenarios(out: Path, fmu_dir: Path, *args: str) -> subprocess.CompletedP
     )
 
 
-@pytest.fixture(scope="session")
-def results(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
-    """The default job with full CSVs, run once per test run: under pytest-xdist the workers
-    share it (the first to ask runs it, under a lock; the others wait and read it)."""
-    base = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        base = base.parent
-    out, done = base / "results", base / "results.done"
-    with open(base / "results.lock", "w") as lock:
+def shared(base: Path, name: str, make: Callable[[Path], None]) -> Path:
+    """`base/name`, made once per test run by `make`: under pytest-xdist the workers share it (the
+    first to ask makes it, under a lock; the others wait and read it). A failure is kept, so that
+    the others fail with it at once instead of making it again."""
+    out, done, failed = base / name, base / f"{name}.done", base / f"{name}.failed"
+    with open(base / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
+        if failed.exists():
+            pytest.fail(failed.read_text(), pytrace=False)
         if not done.exists():
             shutil.rmtree(out, ignore_errors=True)
-            r = run_scenarios(out, fmu_dir, "--csv", "full")
-            assert r.returncode == 0, r.stderr
+            try:
+                make(out)
+            except BaseException as e:
+                failed.write_text(f"making {name} failed: {e}"[:20000])
+                raise
             done.touch()
     return out
+
+
+def session_base(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(scope="session")
+def readme_project(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    """A scratch project in which the README's snippets (its `cargo xtask scenarios`, the default
+    job) ran as printed, once per test run; test_readme.py goes on with the docs' snippets in it.
+    The job is told (writer.FULL_COPY_ENV) to also write its CSVs at full precision into
+    `results-full/` beside it, for the `results` fixture: the suite runs the default job once."""
+    from readme_snippets import run, scratch, snippets
+
+    def make(project: Path) -> None:
+        scratch(project)
+        ran = run(snippets(("README.md",)), project, {"HELI2DOF_FULL_CSV_COPY": str(project / "results-full")})
+        assert ran >= 1
+
+    return shared(session_base(tmp_path_factory), "readme_project", make)
+
+
+@pytest.fixture(scope="session")
+def results(tmp_path_factory: pytest.TempPathFactory, readme_project: Path) -> Path:
+    """The default job with full CSVs: the README's run (`readme_project`), copied before any
+    later snippet runs in that project, its CSVs replaced by their full-precision twins."""
+    def make(out: Path) -> None:
+        shutil.copytree(readme_project / "results", out, symlinks=True)
+        full = sorted((readme_project / "results-full").glob("*.csv"))
+        decimated = sorted(p.name for p in out.glob("*.csv"))
+        assert [p.name for p in full] == decimated, "the full-precision CSVs are not the job's CSVs"
+        for p in full:
+            shutil.copyfile(p, out / p.name)
+
+    return shared(session_base(tmp_path_factory), "results", make)

@@ -71,11 +71,12 @@ def user_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
 
 
-def run(pieces: list[tuple[str, str, str]], cwd: Path) -> int:
+def run(pieces: list[tuple[str, str, str]], cwd: Path, extra_env: dict[str, str] | None = None) -> int:
     """Run the snippets in order in `cwd` (a `scratch` folder); commands ending in `&` (a
     scheduler, workers) run in the background, each in its own session, and are stopped at the
-    end by their process group. Returns how many commands and Python snippets ran."""
-    env = user_env()
+    end by their process group. `extra_env` is added to the user's environment. Returns how many
+    commands and Python snippets ran."""
+    env = {**user_env(), **(extra_env or {})}
     background: list[subprocess.Popen[bytes]] = []
     try:
         ran = _run(pieces, env, background, cwd)

@@ -249,8 +249,11 @@ def interrupt(cmd: list[str], cwd: Path, when: str, sig: int) -> tuple[int, str]
     """Start `heli2dof CMD` in a process group of its own, wait until its output shows `when`,
     then signal the whole group, as a terminal's Ctrl-C does (the job's forked child too)."""
     env = {k: v for k, v in os.environ.items() if k != "HELI2DOF_FMU_DIR"}
+    # A suite started in the background of a shell without job control inherits SIGINT ignored,
+    # and Python keeps an ignored SIGINT ignored: the command gets Ctrl-C's default, as in a terminal.
     p = subprocess.Popen([sys.executable, "-m", "heli2dof", *cmd], cwd=cwd, env=env, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, start_new_session=True)
+                         stderr=subprocess.PIPE, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         reader = Reader(p)
         reader.wait_for(when, 120)

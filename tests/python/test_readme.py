@@ -68,10 +68,15 @@ def test_every_relative_link_of_the_documents_resolves() -> None:
     assert len(docs) >= 10
 
 
-def test_the_readme_snippets_up_to_the_rig_effects_run_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
-    project = scratch(tmp_path / "project")
-    ran = run(snippets(apart=True), project)
-    assert ran >= 9
+def test_the_readme_snippets_up_to_the_rig_effects_run_as_printed(readme_project: Path, results: Path) -> None:
+    # The README's own snippets ran in `readme_project` (conftest.py; the `results` fixture is
+    # made from that run); the docs' follow in the same project, in order.
+    project = readme_project
+    readme = snippets(("README.md",))
+    rest = [piece for piece in snippets(apart=True) if piece[0] != "README.md"]
+    assert snippets(apart=True) == readme + rest
+    ran = run(rest, project)
+    assert ran >= 8
     # What the README says the default run writes, and how large it is.
     results = project / "results"
     size = sum(p.stat().st_size for p in results.rglob("*") if p.is_file())

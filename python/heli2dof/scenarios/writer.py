@@ -4,6 +4,7 @@ the SSP and the cross-check set."""
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
@@ -65,7 +66,14 @@ DECIMATE = 10
 CSV_DIGITS = {"decimated": 8, "full": 17}
 
 
-def write_csvs(st: Staging, results: list[RunResult], mode: str, rig_variants: frozenset[str] = frozenset()) -> None:
+# The suite's run of the README's `cargo xtask scenarios` (tests/python/conftest.py) names a folder
+# here: the job then also writes every CSV into it at full precision, so that the tests that need
+# every bit read the README's own run instead of running the default job a second time.
+FULL_COPY_ENV = "HELI2DOF_FULL_CSV_COPY"
+
+
+def write_csvs(path: Callable[[str], Path], results: list[RunResult], mode: str,
+               rig_variants: frozenset[str] = frozenset()) -> None:
     if mode == "none":
         return
     every = DECIMATE if mode == "decimated" else 1
@@ -73,7 +81,7 @@ def write_csvs(st: Staging, results: list[RunResult], mode: str, rig_variants: f
         n = len(r.columns["time"])
         keep = slice(None) if every == 1 else sorted(set(range(0, n, every)) | {n - 1})
         cols = {k: v[keep] for k, v in r.columns.items()}
-        write_csv(st.path(f"{r.spec.name}.csv"), cols, csv_columns(r, r.spec.variant in rig_variants), digits=CSV_DIGITS[mode])
+        write_csv(path(f"{r.spec.name}.csv"), cols, csv_columns(r, r.spec.variant in rig_variants), digits=CSV_DIGITS[mode])
 
 
 def write_figures(st: Staging, results: list[RunResult], data: dict[str, Any], stage: Callable[[str], None]) -> dict[str, str]:
@@ -131,7 +139,11 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     rig_variants = rig_report.rig_variants(data)
     comp_variants = rig_report.compensation_variants(data)
     # The compensated runs are rig runs: their CSVs carry the rig's columns too.
-    write_csvs(st, results, csv_mode, frozenset(rig_variants + comp_variants))
+    write_csvs(st.path, results, csv_mode, frozenset(rig_variants + comp_variants))
+    full_copy = os.environ.get(FULL_COPY_ENV)
+    if full_copy and csv_mode != "none":
+        Path(full_copy).mkdir(parents=True, exist_ok=True)
+        write_csvs(lambda name: Path(full_copy) / name, results, "full", frozenset(rig_variants + comp_variants))
     figs = write_figures(st, results, data, stage)
     ran_rig = [v for v in rig_variants if any(r.spec.variant == v for r in results)]
     summary = rig_report.summary_job(metrics, ran_rig) if ran_rig else None
