@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import fcntl
+import inspect
 import os
 import shutil
 import subprocess
@@ -13,6 +14,8 @@ from typing import Callable
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
+# About how long the README's default job takes inside the suite on 2 cores.
+DEFAULT_JOB_SECONDS = 100.0
 # The heli2dof package is installed into .venv (editable) by `cargo xtask setup`.
 
 
@@ -30,7 +33,24 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         m = item.get_closest_marker("long")
         return float(m.args[0]) if m is not None and m.args else 0.0
 
-    items.sort(key=lambda item: -seconds(item))  # stable: a file's tests keep their order
+    # A file that reads the shared default job (`results`) without making it would start by
+    # waiting for it: it ranks as if it were that much shorter, so that a worker spends the wait
+    # on a file that needs nothing shared.
+    reads: set[str] = set()
+    makes: set[str] = set()
+    for item in items:
+        f = item.nodeid.split("::")[0]
+        if "results" in getattr(item, "fixturenames", ()):
+            reads.add(f)
+        fn = getattr(item, "function", None)
+        if fn is not None and "readme_project" in inspect.signature(fn).parameters:
+            makes.add(f)
+    waits = reads - makes
+
+    def rank(item: pytest.Item) -> float:
+        return seconds(item) - (DEFAULT_JOB_SECONDS if item.nodeid.split("::")[0] in waits else 0.0)
+
+    items.sort(key=lambda item: -rank(item))  # stable: a file's tests keep their order
 
 
 @pytest.fixture(scope="session")
@@ -113,3 +133,17 @@ def results(tmp_path_factory: pytest.TempPathFactory, readme_project: Path) -> P
             shutil.copyfile(p, out / p.name)
 
     return shared(session_base(tmp_path_factory), "results", make)
+
+
+@pytest.fixture(scope="session")
+def identify_project(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    """A scratch project in which docs/identify.md's snippets (the lab's workflow on the shipped
+    example: design, identify, tune, scenarios) ran as printed, once per test run: the page's test
+    and test_identify.py's checks of the shipped example read the same run."""
+    from readme_snippets import run, scratch, snippets
+
+    def make(project: Path) -> None:
+        scratch(project)
+        assert run(snippets(("docs/identify.md",)), project) >= 1
+
+    return shared(session_base(tmp_path_factory), "identify_project", make)

@@ -74,7 +74,8 @@ def user_env() -> dict[str, str]:
 def run(pieces: list[tuple[str, str, str]], cwd: Path, extra_env: dict[str, str] | None = None) -> int:
     """Run the snippets in order in `cwd` (a `scratch` folder); commands ending in `&` (a
     scheduler, workers) run in the background, each in its own session, and are stopped at the
-    end by their process group. `extra_env` is added to the user's environment. Returns how many
+    end by their process group. `extra_env` is added to the user's environment. What the
+    foreground commands print on stderr is appended to `cwd/snippets.stderr`. Returns how many
     commands and Python snippets ran."""
     env = {**user_env(), **(extra_env or {})}
     background: list[subprocess.Popen[bytes]] = []
@@ -116,6 +117,8 @@ def _run(pieces: list[tuple[str, str, str]], env: dict[str, str], background: li
                 ran += 1
                 continue
             r = subprocess.run(shlex.split(cmd), cwd=cwd, capture_output=True, text=True, env=env, timeout=900)
+            with open(cwd / "snippets.stderr", "a") as log:
+                log.write(f"$ {cmd}\n{r.stderr}")
             assert r.returncode == 0, f"README command failed: {cmd}\n{r.stderr[-3000:]}"
             ran += 1
     return ran

@@ -21,8 +21,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "python" / "heli2dof" / "identifications" / "example_rig"
-# About 200 s on 2 cores (each fit on its own local Dask cluster): started first (conftest.py).
-pytestmark = pytest.mark.long(200)
+# About 240 s on 2 cores (each fit on its own local Dask cluster), with docs/identify.md's run (the
+# `identify_project` fixture, which test_readme_identify.py reads later): started first (conftest.py).
+pytestmark = pytest.mark.long(240)
 
 TRUTH = {"m": 1.3872, "l": 0.186, "Jp": 0.0384, "Dp": 0.800, "Jy": 0.0432, "Dy": 0.318, "Kpp": 0.204, "Kpy": 0.0068,
          "Kyp": 0.0219, "Kyy": 0.072, "tau_p": 0.03, "tau_y": 0.05, "dead_band_p": 0.3, "dead_band_y": 0.6, "g": 9.8}
@@ -68,14 +69,12 @@ def ratio_truth(name: str) -> float:
     return COMBINATIONS[name][1](TRUTH)
 
 
-def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_path: Path) -> None:
-    # One start (the paper's values) instead of the shipped four: the others reach the same optimum
-    # or a far worse one (the shipped run's report lists them), and cost a minute.
-    spec = example_spec(tmp_path, {"starts": "starts = 1"})
-    r = identify(spec, tmp_path / "out", fmu_dir, "--workers", "2")
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert "identify: bootstrap: replicate 8/8 fitted" in r.stderr  # progress
-    got = json.loads((tmp_path / "out" / "identify.json").read_text())
+def test_the_example_rig_is_recovered_within_its_intervals(identify_project: Path, fmu_dir: Path, tmp_path: Path) -> None:
+    # The shipped example as docs/identify.md runs it (`cargo xtask identify example_rig`, in the
+    # shared fixture), with its progress.
+    out = identify_project / "target" / "demo-identify"
+    assert "identify: bootstrap: replicate 8/8 fitted" in (identify_project / "snippets.stderr").read_text()
+    got = json.loads((out / "identify.json").read_text())
     assert not got["undetermined"]
     outside = []
     for p in got["parameters"]:
@@ -100,28 +99,28 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     for q in [*fit.values(), *got["validation"].values()]:
         # The residuals are the encoders' rounding and the noise: 4.4e-4 rad on theta, 2.2e-4 on psi.
         assert q["theta_rms"] < 1e-3 and q["psi_rms"] < 5e-4, q
-    md = (tmp_path / "out" / "identify.md").read_text()
+    md = (out / "identify.md").read_text()
     assert "13 identifiable" in md and "## What the data determine" in md
     for name in ("move", "sine_slow", "sine_fast", "step"):
-        assert (tmp_path / "out" / f"fit_{name}.png").stat().st_size > 20_000
-    variant = tomllib.loads((tmp_path / "out" / "estimates.toml").read_text())["variant"]["identified"]
+        assert (out / f"fit_{name}.png").stat().st_size > 20_000
+    variant = tomllib.loads((out / "estimates.toml").read_text())["variant"]["identified"]
     assert variant["plant"]["m"] == 1.3872 and variant["controller"]["Kpp_nom"] == variant["plant"]["Kpp"]
-    assert 'name="plant.Kpp"' in (tmp_path / "out" / "identified.ssv").read_text()
-    tune = tomllib.loads((tmp_path / "out" / "tune.toml").read_text())
+    assert 'name="plant.Kpp"' in (out / "identified.ssv").read_text()
+    tune = tomllib.loads((out / "tune.toml").read_text())
     assert tune["variant"] == "identified" and tune["scenario_file"] == "estimates.toml" and Path(tune["extends"]).is_file()
     # The tuning takes it: its spec is checked against the FMUs and the calibrated variant's runs.
     from heli2dof.spec.validate import Catalogue
     from heli2dof.tune.spec import load_spec
 
     cat = Catalogue.load(fmu_dir / "Heli2DofPlant.fmu", fmu_dir / "Heli2DofController.fmu")
-    for law in load_spec(tmp_path / "out" / "tune.toml", cat, ROOT / "python" / "heli2dof" / "spec" / "scenarios.toml"):
+    for law in load_spec(out / "tune.toml", cat, ROOT / "python" / "heli2dof" / "spec" / "scenarios.toml"):
         assert law.variant == "identified" and len(law.base) == 4 and law.uncertainty_n == 0
         assert all(r.plant["Kpp"] == variant["plant"]["Kpp"] for r in law.base)
 
     # The design, made on the true plant before any record, predicts the fit's intervals (the
     # Jacobian's, which the design's expected Fisher matrix is the expectation of) within 2x.
     truth_spec = tmp_path / "truth.toml"
-    truth_spec.write_text(truth_starts(spec.read_text()))
+    truth_spec.write_text(truth_starts(example_spec(tmp_path, {}).read_text()))
     d = identify(truth_spec, tmp_path / "design", fmu_dir, "--design")
     assert d.returncode == 0, d.stderr[-2000:]
     expected = {}
@@ -137,15 +136,7 @@ def test_the_example_rig_is_recovered_within_its_intervals(fmu_dir: Path, tmp_pa
     designed = tomllib.loads((tmp_path / "design" / "identify.toml").read_text())
     assert [e["file"] for e in designed["experiment"]] == [f"records/{n}.csv" for n in ("move", "sine_slow", "sine_fast")]
     assert "excite_sine_fast" in tomllib.loads((tmp_path / "design" / "excite.toml").read_text())["variant"]
-
-    # The calibrated plant runs in the scenario job.
-    s = subprocess.run([sys.executable, "-m", "heli2dof", "scenarios", "--scenario-file", str(tmp_path / "out" / "estimates.toml"),
-                        "--variants", "identified", "--scenarios", "S1", "--laws", "smc", "--out", str(tmp_path / "runs"),
-                        "--csv", "none", "--no-progress", "--fmu-dir", str(fmu_dir)], capture_output=True, text=True,
-                       timeout=600, cwd=ROOT)
-    assert s.returncode == 0, s.stderr[-2000:]
-    runs = {m["run"]: m for m in json.loads((tmp_path / "runs" / "metrics.json").read_text())["runs"]}
-    assert runs["S1_identified_smc"]["bounded"]
+    # The calibrated plant runs in the scenario job: test_readme_identify.py, on the same run.
 
 
 def test_without_the_mass_the_scale_is_found_undetermined_and_the_ratios_are_not(fmu_dir: Path, tmp_path: Path) -> None:

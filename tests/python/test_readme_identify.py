@@ -1,6 +1,7 @@
 """docs/identify.md's snippets, run exactly as printed (beside test_readme.py): the lab's
 workflow on the shipped example, the design, the identification with its multi-start and
-bootstrap, a short tuning on the calibrated plant, and the scenario job on it."""
+bootstrap, a short tuning on the calibrated plant, and the scenario job on it. The run is the
+`identify_project` fixture's (conftest.py), which test_identify.py also reads."""
 
 from __future__ import annotations
 
@@ -8,18 +9,12 @@ import json
 import tomllib
 from pathlib import Path
 
-import pytest
-
-from readme_snippets import run, scratch, snippets
-
-# About 110 s on 2 cores: started first (conftest.py).
-pytestmark = pytest.mark.long(110)
+# No `long` mark: the suite starts test_identify.py early, which makes the shared run (about
+# 110 s on 2 cores), and this file late, to read it.
 
 
-def test_the_lab_workflow_runs_as_printed(fmu_dir: Path, tmp_path: Path) -> None:
-    project = scratch(tmp_path / "project")
-    assert run(snippets(("docs/identify.md",)), project) >= 1
-    target = project / "target"
+def test_the_lab_workflow_runs_as_printed(identify_project: Path) -> None:
+    target = identify_project / "target"
     assert "13 of 13 parameters identifiable" in (target / "demo-design" / "design.md").read_text()
     got = json.loads((target / "demo-identify" / "identify.json").read_text())
     assert len(got["starts"]) == 3 and len(got["bootstrap"]) == 8 and all(p["identifiable"] for p in got["parameters"])
