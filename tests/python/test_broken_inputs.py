@@ -214,10 +214,10 @@ def test_a_long_run_says_how_far_it_has_come(tmp_path: Path, fmu_dir: Path) -> N
     """A run on the fmpy master that takes more than a few seconds shows its simulated time,
     steps per second and the time left on the status line."""
     out = tmp_path / "out"
-    r = run(["scenarios", "--fmu-dir", str(fmu_dir), "--out", str(out), "--step", "1e-4", "--stop-time", "10",
+    r = run(["scenarios", "--fmu-dir", str(fmu_dir), "--out", str(out), "--step", "5e-4", "--stop-time", "10",
              "--scenarios", "S1", "--laws", "srasmc", "--no-variants", "--no-thresholds", "--csv", "none"], tmp_path,
-            # Every 0.2 s rather than after 3 s: the run takes 3 s or less when the machine is quick
-            # (it did once, and no line came).
+            # Every 0.2 s rather than after 3 s, so that a run of a second or two (20 000 steps) shows
+            # it: at 1e-4 the job's interface table alone took half a minute.
             HELI2DOF_PROGRESS_EVERY_S="0.2")
     assert r.returncode == 0, r.stderr[-3000:]
     ticks = [p for p in r.stderr.split("\r") if "S1_srasmc: t = " in p]

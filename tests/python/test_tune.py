@@ -276,6 +276,55 @@ def test_the_results_say_what_was_chosen_and_why(tuned: Path) -> None:
         f"fig_tuned{x}_{s}.png" for x in ("", "_smc") for s in ("S1", "S3")}
 
 
+def test_the_headline_gives_each_law_and_scenario_against_the_paper_gains(tuned: Path) -> None:
+    """Per law and scenario, the chosen design beside the paper's gains on the base runs' plant, as
+    the verification's scenario job measured them, and a sentence naming every case where the
+    chosen design is the worse one."""
+    md = (tuned / "tune.md").read_text()
+    head = md.split("## Headline", 1)[1].split("\n## ", 1)[0]
+    ver = json.loads((tuned / "verify" / "scenarios" / "metrics.json").read_text())
+    by = {(m["scenario"], m["law"], m["variant"]): m for m in ver["runs"]}
+    worst = lambda m: max(m["theta"]["max_error_after_move_pct"], m["psi"]["max_error_after_move_pct"])  # noqa: E731
+    worse = []
+    for law, tuned_variant in (("srasmc", "laboratory_rig_tuned"), ("smc", "laboratory_rig_tuned_smc")):
+        for sc in ("S1", "S3"):
+            a, b = worst(by[(sc, law, "laboratory_rig")]), worst(by[(sc, law, tuned_variant)])
+            assert f"| {law.upper()} | {sc} | {a:.3g} % | {b:.3g} % | {b / a:.3g} |" in head, (law, sc, a, b)
+            if b > a:
+                worse.append(f"{law.upper()} in {sc} ({b:.3g} % against the paper's gains' {a:.3g} %)")
+    for w in worse:
+        assert w in head, (w, head)
+    assert ("**Where the trade goes the other way:**" in head) == bool(worse) or "study" in head
+
+
+def test_the_headline_says_where_the_chosen_design_is_worse() -> None:
+    from types import SimpleNamespace
+
+    from heli2dof.tune.report import _per_scenario
+
+    def m(sc: str, law: str, variant: str, e: float, bounded: bool = True) -> dict:
+        return {"scenario": sc, "law": law, "variant": variant, "bounded": bounded,
+                "theta": {"max_error_after_move_pct": e}, "psi": {"max_error_after_move_pct": e / 2}}
+
+    spec = SimpleNamespace(law="smc", variant="laboratory_rig", tuned_variant="laboratory_rig_tuned_smc",
+                           scenarios=("S1", "S4"))
+    runs = [m("S1", "smc", "laboratory_rig", 1.34), m("S1", "smc", "laboratory_rig_tuned_smc", 3.77),
+            m("S4", "smc", "laboratory_rig", 9.62), m("S4", "smc", "laboratory_rig_tuned_smc", 5.0)]
+    verify = {"scenarios": {"runs": runs}, "laws": {"smc": {"studies": {"robustness_map": {"paper": [1370, 1681], "tuned": [11, 1681]}}}}}
+    text = "\n".join(_per_scenario((spec,), verify))  # type: ignore[arg-type]
+    assert "| SMC | S1 | 1.34 % | 3.77 % | 2.81 |" in text and "| SMC | S4 | 9.62 % | 5 % | 0.52 |" in text
+    assert ("**Where the trade goes the other way:** the chosen design is worse than the paper's gains for SMC in S1 "
+            "(3.77 % against the paper's gains' 1.34 %); SMC in the `robustness_map` study on the paper's plant (the bound "
+            "met on 11 of 1681 plants, against the paper's gains' 1370 of 1681).") in text
+    runs[1] = m("S1", "smc", "laboratory_rig_tuned_smc", 1.0)
+    verify["laws"]["smc"]["studies"]["robustness_map"]["tuned"] = [1400, 1681]
+    text = "\n".join(_per_scenario((spec,), verify))  # type: ignore[arg-type]
+    assert "other way" not in text and "at least as accurate as the paper's gains in every scenario" in text
+    runs[1] = m("S1", "smc", "laboratory_rig_tuned_smc", 1.0, bounded=False)
+    assert "SMC in S1 (diverged against" in "\n".join(_per_scenario((spec,), verify))  # type: ignore[arg-type]
+    assert "not measured" in "\n".join(_per_scenario((spec,), {}))  # type: ignore[arg-type]
+
+
 def test_what_bounds_the_error_is_measured_on_the_most_accurate_design(tuned: Path) -> None:
     """No design of the small search meets 0.4 % on the rig, so the sweep ran; at f = 1 on the
     rig it reruns the most accurate trial's own runs, so it must give that trial's error exactly."""

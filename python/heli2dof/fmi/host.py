@@ -87,7 +87,7 @@ def build(out_dir: Path) -> dict[str, Path]:
         cc, *extra = compilers[platform]
         if shutil.which(cc) is None:
             raise HostError(f"{cc} is not installed (cargo xtask setup installs it)")
-        tmp = exe.with_name(exe.name + ".tmp")
+        tmp = exe.with_name(f"{exe.name}.{os.getpid()}.tmp")  # two processes building at once
         cmd = [cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{include}", str(SOURCE), "-o", str(tmp)]
         # Libraries after the source, for the linker's order.
         cmd += [a for a in extra if not a.startswith("-l")] + [a for a in extra if a.startswith("-l")]

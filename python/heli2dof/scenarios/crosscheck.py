@@ -145,15 +145,20 @@ def write(st: Staging, fmu_dir: Path, keep: Path | None = None) -> None:
     kept = work / f"crosscheck-{cache_key(fmu_dir)}"
     if not kept.is_dir():
         work.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=work, prefix=".crosscheck-"))
-        try:
-            record(_Folder(tmp), fmu_dir)
-            os.rename(tmp, kept)
-        except OSError:
-            if not kept.is_dir():  # not a job beside this one that kept its own first
-                raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+        # One recording at a time: jobs side by side would build the host and start wine in the
+        # same prefix at once (one such run failed to load the DLL under wine), and the second
+        # job takes the first one's set.
+        import fcntl  # POSIX, as the wine-driven recording is
+
+        with open(work / "crosscheck.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not kept.is_dir():
+                tmp = Path(tempfile.mkdtemp(dir=work, prefix=".crosscheck-"))
+                try:
+                    record(_Folder(tmp), fmu_dir)
+                    os.rename(tmp, kept)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
     for f in sorted(kept.rglob("*")):
         if f.is_file():
             shutil.copyfile(f, st.path(str(f.relative_to(kept))))

@@ -90,6 +90,51 @@ def _headline(specs: tuple[TuneSpec, ...], rows_by: dict[str, list[Row]], refs: 
     return lines
 
 
+def _worst(m: dict[str, Any]) -> float:
+    if not m["bounded"]:
+        return math.inf
+    return max(m["theta"]["max_error_after_move_pct"], m["psi"]["max_error_after_move_pct"])
+
+
+def _per_scenario(specs: tuple[TuneSpec, ...], verify: dict[str, Any]) -> list[str]:
+    """The chosen design against the paper's gains, per law and scenario, on the base runs' plant
+    (the verification's scenario job), and in words wherever the trade goes the other way: a
+    worst-case headline can read as an improvement while single scenarios, or the robustness
+    studies, got worse."""
+    runs = verify.get("scenarios", {}).get("runs", []) if verify else []
+    if not runs:
+        return ["Per scenario: not measured (the tuning ran without its verification).", ""]
+    lines = ["Per scenario, on the base runs' plant: worst error after the move of the paper's gains and of the "
+             "chosen design (the verification's scenario job; `verify/` holds its runs):", "",
+             "| law | scenario | the paper's gains | chosen | chosen / paper |", "|---|---|---|---|---|"]
+    worse: list[str] = []
+    for s in specs:
+        by = {(m["scenario"], m["variant"]): m for m in runs if m["law"] == s.law}
+        for sc in s.scenarios:
+            paper, tuned = by.get((sc, s.variant)), by.get((sc, s.tuned_variant))
+            if paper is None or tuned is None:
+                continue
+            a, b = _worst(paper), _worst(tuned)
+            ratio = b / a if math.isfinite(a) and math.isfinite(b) and a > 0 else math.nan
+            cell = lambda e: "diverged" if not math.isfinite(e) else f"{e:.3g} %"  # noqa: E731
+            lines.append(f"| {s.law.upper()} | {sc} | {cell(a)} | {cell(b)} | {_fmt(ratio)} |")
+            if b > a:
+                worse.append(f"{s.law.upper()} in {sc} ({cell(b)} against the paper's gains' {cell(a)})")
+        shares = verify.get("laws", {}).get(s.law, {}).get("studies", {})
+        for name, sh in shares.items():
+            (pp, pn), (tp, tn) = sh["paper"], sh["tuned"]
+            if tp * max(pn, 1) < pp * max(tn, 1):
+                worse.append(f"{s.law.upper()} in the `{name}` study on the paper's plant (the bound met on {tp} of "
+                             f"{tn} plants, against the paper's gains' {pp} of {pn})")
+    lines.append("")
+    if worse:
+        lines += ["**Where the trade goes the other way:** the chosen design is worse than the paper's gains for "
+                  + "; ".join(worse) + ". It was chosen on the worst case over every base run, and on smoothness.", ""]
+    else:
+        lines += ["The chosen designs are at least as accurate as the paper's gains in every scenario and study above.", ""]
+    return lines
+
+
 def _verification(spec: TuneSpec, verify: dict[str, Any]) -> list[str]:
     mine = verify.get("laws", {}).get(spec.law, {})
     md = [f"Worst error after the move / total variation of the voltages, per scenario "
@@ -135,7 +180,7 @@ def write_report(specs: tuple[TuneSpec, ...], out: Path, rows_by: dict[str, list
           + f". Objectives: the worst {spec.tracking.replace('_', ' ')} after the move, and the worst "
             f"{spec.smoothness.replace('_', ' ')}, over those runs. Optimizer: Optuna {spec.sampler} (seed {spec.seed}), "
           + ", ".join(f"{info[s.law]['told']} trials of {s.law.upper()}" for s in specs) + ".", "",
-          "## Headline", ""] + _headline(specs, rows_by, refs, chosen)
+          "## Headline", ""] + _headline(specs, rows_by, refs, chosen) + [""] + _per_scenario(specs, verify)
     md += ["", "![Pareto front](pareto.png)", ""]
     if bounds:
         md += ["## What bounds it", "",
