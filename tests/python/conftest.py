@@ -110,11 +110,12 @@ def readme_project(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> P
     job) ran as printed, once per test run; test_readme.py goes on with the docs' snippets in it.
     The job is told (writer.FULL_COPY_ENV) to also write its CSVs at full precision into
     `results-full/` beside it, for the `results` fixture: the suite runs the default job once."""
+    from heli2dof.scenarios.writer import FULL_COPY_ENV
     from readme_snippets import run, scratch, snippets
 
     def make(project: Path) -> None:
         scratch(project)
-        ran = run(snippets(("README.md",)), project, {"HELI2DOF_FULL_CSV_COPY": str(project / "results-full")})
+        ran = run(snippets(("README.md",)), project, {FULL_COPY_ENV: str(project / "results-full")})
         assert ran >= 1
 
     return shared(session_base(tmp_path_factory), "readme_project", make)
