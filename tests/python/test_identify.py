@@ -101,6 +101,14 @@ def test_the_example_rig_is_recovered_within_its_intervals(identify_project: Pat
         assert q["theta_rms"] < 1e-3 and q["psi_rms"] < 5e-4, q
     md = (out / "identify.md").read_text()
     assert "13 identifiable" in md and "## What the data determine" in md
+    # The starts ranked by their first pass, the best alone refined: it ends at its own levels,
+    # with more evaluations than its first pass alone; the third start is the far minimum.
+    starts = got["starts"]
+    assert [s["refined"] for s in starts] == [True, False, False]
+    levels = [s["sigma_rad"][0] * s["sigma_rad"][1] for s in starts]
+    assert levels == sorted(levels)
+    assert starts[2]["sigma_rad"][0] > 10 * starts[0]["sigma_rad"][0]
+    assert md.count("not refined (it ranks below the best)") == 2
     for name in ("move", "sine_slow", "sine_fast", "step"):
         assert (out / f"fit_{name}.png").stat().st_size > 20_000
     variant = tomllib.loads((out / "estimates.toml").read_text())["variant"]["identified"]

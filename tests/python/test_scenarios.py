@@ -275,11 +275,15 @@ def test_default_run_answers_the_rig_question(results: Path) -> None:
 
 def test_rig_preset_runs_bit_identically_through_fmi3(tmp_path: Path, fmu_dir: Path, results: Path) -> None:
     r = run_scenarios(tmp_path, fmu_dir, "--fmi", "3", "--variants", "laboratory_rig", "--scenarios", "S1",
-                      "--csv", "full", "--no-thresholds")
+                      "--csv", "full", "--no-thresholds", "--no-interfaces")
     assert r.returncode == 0, r.stderr
     for law in LAWS:
         assert (tmp_path / f"S1_laboratory_rig_{law}.csv").read_bytes() == (results / f"S1_laboratory_rig_{law}.csv").read_bytes()
-    assert json.loads((tmp_path / "metrics.json").read_text())["rig_thresholds"] == []
+    got = json.loads((tmp_path / "metrics.json").read_text())
+    assert got["rig_thresholds"] == [] and got["interfaces"] == []
+    assert "through all four interfaces" not in (tmp_path / "report.md").read_text()
+    assert not (tmp_path / "fig_interfaces.png").exists()
+    assert "through all four interfaces" in (results / "report.md").read_text()
     # Model Exchange leaves the rig variants out rather than failing on them.
     from heli2dof.scenarios.job import parse_args, prepare
 

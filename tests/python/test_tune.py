@@ -528,3 +528,14 @@ def test_a_spec_that_extends_another_is_that_spec_with_its_own_values_on_top(fmu
         assert (a.params, a.base, a.seed, a.batch) == (b.params, b.base, b.seed, b.batch)
         assert b.trials * 10 == a.trials
         assert b.monte_carlo_samples == 200 and a.monte_carlo_samples == 2000
+
+
+def test_a_failed_verification_command_is_its_last_line() -> None:
+    """What the tuning prints, in one line, when a command of its verification fails (the CLI
+    adds where the trials are and how to resume)."""
+    from heli2dof.tune.verify import VerificationFailed, _run
+
+    with pytest.raises(VerificationFailed, match=r"^the step failed \(exit 3\): the reason$"):
+        _run([sys.executable, "-c", "import sys; print('noise', file=sys.stderr); print('the reason', file=sys.stderr); "
+              "sys.exit(3)"], "the step")
+    _run([sys.executable, "-c", "pass"], "nothing")

@@ -30,6 +30,8 @@ class Fit:
     message: str
     sigma: tuple[float, float]
     failures: int
+    # False for a start left at its first pass: it ranked below the best, which alone is refined.
+    refined: bool = True
 
     @property
     def score(self) -> float:
@@ -86,16 +88,33 @@ def solve(problem: Problem, x0: np.ndarray, weights: np.ndarray | None = None, m
     return least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="dogbox", x_scale=1.0, max_nfev=max_nfev,
                          xtol=1e-8, ftol=1e-8, gtol=1e-8)
 
+def coarse(plant_fmu: Path, lay: Layout, nominal: dict[str, float], x0: np.ndarray, weights: np.ndarray | None = None,
+           replay: Any = None) -> Fit:
+    """The first pass from `x0`: every COARSE_STRIDE-th sample at a nominal level per channel. Its
+    residual levels are the fit's `sigma` (the second pass weights by them and keeps them), so a
+    start's score is known here, before it is refined."""
+    replay = replay if replay is not None else open_replay(plant_fmu, lay)
+    lay_c = replace(lay, stride=COARSE_STRIDE)
+    p = Problem(lay_c, replay, nominal)
+    first = solve(p, x0, None if weights is None else weights[coarse_rows(lay)])
+    sig = noise_levels(lay_c, p.residuals(first.x), p.window_slices())
+    return Fit(first.x, float(first.cost), int(first.nfev), int(first.status), str(first.message),
+               (max(sig[0], SIGMA_FLOOR), max(sig[1], SIGMA_FLOOR)), p.failures, refined=False)
+
+
+def refine(plant_fmu: Path, lay: Layout, nominal: dict[str, float], first: Fit, weights: np.ndarray | None = None,
+           replay: Any = None) -> Fit:
+    """The second pass from a first pass's optimum: every sample, each channel weighted by the first
+    pass's residual level."""
+    replay = replay if replay is not None else open_replay(plant_fmu, lay)
+    p2 = Problem(replace(lay, sigma=first.sigma), replay, nominal)
+    second = solve(p2, first.x, weights)
+    return Fit(second.x, float(second.cost), first.nfev + int(second.nfev), int(second.status), str(second.message),
+               first.sigma, first.failures + p2.failures)
+
+
 def fit(plant_fmu: Path, lay: Layout, nominal: dict[str, float], x0: np.ndarray, weights: np.ndarray | None = None,
         replay: Any = None) -> Fit:
     """Both passes from `x0`."""
     replay = replay if replay is not None else open_replay(plant_fmu, lay)
-    coarse = replace(lay, stride=COARSE_STRIDE)
-    p = Problem(coarse, replay, nominal)
-    first = solve(p, x0, None if weights is None else weights[coarse_rows(lay)])
-    sig = noise_levels(coarse, p.residuals(first.x), p.window_slices())
-    lay2 = replace(lay, sigma=(max(sig[0], SIGMA_FLOOR), max(sig[1], SIGMA_FLOOR)))
-    p2 = Problem(lay2, replay, nominal)
-    second = solve(p2, first.x, weights)
-    return Fit(second.x, float(second.cost), int(first.nfev + second.nfev), int(second.status), str(second.message),
-               lay2.sigma, p.failures + p2.failures)
+    return refine(plant_fmu, lay, nominal, coarse(plant_fmu, lay, nominal, x0, weights, replay), weights, replay)

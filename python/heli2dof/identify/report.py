@@ -99,11 +99,12 @@ def markdown(res: Result) -> str:
     for name, (a, b, c, d) in res.validation.items():
         L.append(f"| {name} | validate | {a:.3g} | {b:.3g} | {c:.3g} | {d:.3g} |")
     L += ["", "Validation holds every parameter at its estimate and fits only the windows' starts.", "",
-          "## Starts", "", "Best first: the least product of the two channels' residual levels (the likelihood with "
-          "each level estimated).", "", "| start | theta level [mrad] | psi level [mrad] | evaluations | status |",
+          "## Starts", "", "Best first: the least product of the two channels' residual levels after the first pass "
+          "(the likelihood with each level estimated); only the best goes on to the second pass.", "", "| start | theta level [mrad] | psi level [mrad] | evaluations | status |",
           "|---|---|---|---|---|"]
     for k, f in enumerate(res.fits):
-        L.append(f"| {k + 1} | {1e3 * f.sigma[0]:.6g} | {1e3 * f.sigma[1]:.6g} | {f.nfev} | {f.message} |")
+        status = f.message if f.refined else f"first pass: {f.message}; not refined (it ranks below the best)"
+        L.append(f"| {k + 1} | {1e3 * f.sigma[0]:.6g} | {1e3 * f.sigma[1]:.6g} | {f.nfev} | {status} |")
     L += ["", "## Using the calibrated plant", "",
           f"- `estimates.toml`: a scenario variant `{VARIANT}` (the plant's values, and the controller's model set to "
           "them): `cargo xtask scenarios --scenario-file DIR/estimates.toml --variants identified`.",
@@ -153,7 +154,8 @@ def to_json(res: Result) -> dict[str, Any]:
         "singular_values": [float(s) for s in st.singular],
         "fit": {k: dict(zip(("theta_rms", "theta_worst", "psi_rms", "psi_worst"), v)) for k, v in res.fit_quality.items()},
         "validation": {k: dict(zip(("theta_rms", "theta_worst", "psi_rms", "psi_worst"), v)) for k, v in res.validation.items()},
-        "starts": [{"sigma_rad": list(f.sigma), "cost": f.cost, "nfev": f.nfev, "message": f.message} for f in res.fits],
+        "starts": [{"sigma_rad": list(f.sigma), "cost": f.cost, "nfev": f.nfev, "message": f.message,
+                    "refined": f.refined} for f in res.fits],
         "bootstrap": res.boot.tolist(),
         "values": values_by_name(res),
     }

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .fit import Fit, fit, open_replay
+from .fit import Fit, coarse, fit, open_replay, refine
 from .model import Layout, Problem, first_guess, layout
 from .record import encoder
 from .spec import IdentifySpec
@@ -74,8 +74,13 @@ def _plugin_plant(plugin_name: str) -> Path:
 
 
 def start_task(plugin_name: str, lay: Layout, nominal: dict[str, float], x0: np.ndarray) -> Fit:
-    """One start's fit, on a worker."""
-    return fit(_plugin_plant(plugin_name), lay, nominal, x0)
+    """One start's first pass, on a worker."""
+    return coarse(_plugin_plant(plugin_name), lay, nominal, x0)
+
+
+def refine_task(plugin_name: str, lay: Layout, nominal: dict[str, float], first: Fit) -> Fit:
+    """The best start's second pass, on a worker."""
+    return refine(_plugin_plant(plugin_name), lay, nominal, first)
 
 
 def replicate(lay: Layout, problem: Problem, x: np.ndarray, counts: tuple[int, int], rng: np.random.Generator) -> Layout:
@@ -158,10 +163,15 @@ def identify(spec: IdentifySpec, plant_fmu: Path, nominal: dict[str, float], clu
     for k, f in enumerate(as_completed(futures), 1):
         fits.append(f.result())
         f_ = fits[-1]
-        say(f"fit: start {k}/{len(xs)} done, residual levels {1e3 * f_.sigma[0]:.4g} and {1e3 * f_.sigma[1]:.4g} mrad "
-            f"({f_.nfev} evaluations)")
+        say(f"fit: start {k}/{len(xs)}, first pass done, residual levels {1e3 * f_.sigma[0]:.4g} and "
+            f"{1e3 * f_.sigma[1]:.4g} mrad ({f_.nfev} evaluations)")
+    # A start's score is its first pass's residual levels, which the second pass keeps: the
+    # ranking is known now, and only the best start is worth the second pass over every sample
+    # (on the example, refining a start stuck at 30 times the best's levels took 50 s).
     fits.sort(key=lambda f: f.score)
-    best = fits[0]
+    say("fit: the best start's second pass, every sample weighted by its levels")
+    best = cluster.client.submit(refine_task, ship.name, lay, nominal, fits[0], pure=False, retries=1).result()
+    fits[0] = best
     x = best.x
     lay_s = replace(lay, sigma=best.sigma)
     replay = open_replay(plant_fmu, lay_s)

@@ -49,6 +49,9 @@ def parser(prog: str = "heli2dof scenarios") -> OneLineParser:
                    help="skip the S1 studies of the rig effects: the largest noise, delay and lag each law tolerates, "
                         "and the preset with one effect left out (about 100 extra runs; done when rig variants run, "
                         "through Co-Simulation)")
+    p.add_argument("--no-interfaces", action="store_true",
+                   help="skip the interface table: the paper's SRASMC runs again through FMI 2.0 and 3.0, Co-Simulation and "
+                        "Model Exchange, and at a finer step (a tuning's verification, which is about gains, skips it)")
     p.add_argument("--allow-long", action="store_true",
                    help=f"run a job estimated to take longer than {LONG_JOB_S // 60} minutes (refused without it, "
                         "with the estimate)")
@@ -119,6 +122,7 @@ def request_of(args: argparse.Namespace) -> JobRequest:
                       scenarios=args.scenarios, laws=args.laws, step=args.step, stop_time=args.stop_time,
                       sets=tuple(args.set), no_variants=args.no_variants, variants=args.variants,
                       interface=args.interface, fmi=args.fmi, thresholds=not args.no_thresholds,
+                      interfaces=not args.no_interfaces,
                       allow_long=args.allow_long)
 
 
@@ -167,7 +171,7 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof scenarios") -> int
                     results.append(cosim.run(spec) if spec.variant else cosim.paper(spec))
             progress.bar(len(specs), len(specs), "done")
             write_outputs(st, results, data, cosim, args.csv, progress.stage, req.interface,
-                          thresholds=req.thresholds, job=Job(req.job_sets, tuple(map(str, req.scenario_files))),
+                          thresholds=req.thresholds, interface_table=req.interfaces, job=Job(req.job_sets, tuple(map(str, req.scenario_files))),
                           fmi3=fmi3)
             progress.stage(f"moving {len(st.files)} files into {req.out}/")
     except FmuError as e:

@@ -130,7 +130,7 @@ def draw_all(jobs: list[tuple[str, Path, Callable[[Path], None]]], stage: Callab
 
 
 def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], cosim: CoSimulation, csv_mode: str,
-                  stage: Callable[[str], None], interface: str = "cs", thresholds: bool = True,
+                  stage: Callable[[str], None], interface: str = "cs", thresholds: bool = True, interface_table: bool = True,
                   job: report.Job = report.Job(), fmi3: bool = True) -> None:
     fmu_dir, fmi = cosim.fmu_dir, cosim.fmi
     stage(f"metrics of {len(results)} runs")
@@ -165,7 +165,7 @@ def write_outputs(st: Staging, results: list[RunResult], data: dict[str, Any], c
     rig_titles = {k: data["variant"][k].get("title", k) for k in ran_rig}
     beyond = [m for m in metrics if m["variant"] and m["variant"] not in apart]
     extra = beyond_summary(beyond) if beyond else []
-    main_srasmc = [r for r in results if not r.spec.variant and r.spec.law == "srasmc"]
+    main_srasmc = [r for r in results if interface_table and not r.spec.variant and r.spec.law == "srasmc"]
     diffs, curves = interfaces.compare([r.spec for r in main_srasmc], fmu_dir, {r.spec.name: r for r in main_srasmc},
                                        (interface, fmi), stage, cs2=(cosim if cosim.fmi == 2 else CoSimulation.for_job(fmu_dir, 2)).run,
                                        fmi3=fmi3)

@@ -50,6 +50,7 @@ class JobRequest:
     interface: str = "cs"
     fmi: int = 2
     thresholds: bool = True
+    interfaces: bool = True
     allow_long: bool = False
 
     @property
@@ -75,7 +76,7 @@ def duration(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
-def estimate_seconds(specs: list[Any], native: bool, thresholds: bool) -> tuple[float, float]:
+def estimate_seconds(specs: list[Any], native: bool, thresholds: bool, interfaces: bool = True) -> tuple[float, float]:
     """(communication points, seconds) the job's runs take, roughly: the paper's runs on the
     fmpy master, the rest on the native runner when it is there."""
     fmpy_pts = native_pts = 0.0
@@ -85,7 +86,7 @@ def estimate_seconds(specs: list[Any], native: bool, thresholds: bool) -> tuple[
             native_pts += pts
         else:
             fmpy_pts += pts
-        if not s.variant and s.law == "srasmc":
+        if interfaces and not s.variant and s.law == "srasmc":
             native_pts += INTERFACE_FINE_RUNS * pts
     s1 = [s for s in specs if not s.variant and s.scenario == "S1"]
     if thresholds and s1 and any(s.variant for s in specs):
@@ -138,7 +139,7 @@ def _check_cost(req: JobRequest, specs: list[RunSpec]) -> None:
     if req.allow_long:
         return
     native = req.interface == "cs" and req.fmi == 2 and importlib.util.find_spec("heli2dof_native") is not None
-    points, seconds = estimate_seconds(specs, native, req.thresholds and req.interface == "cs")
+    points, seconds = estimate_seconds(specs, native, req.thresholds and req.interface == "cs", req.interfaces)
     if seconds > LONG_JOB_S:
         steps = sorted({s.step for s in specs})
         raise UsageError(f"--step {', '.join(f'{h:g}' for h in steps)} s: the job's {len(specs)} runs and the report's "

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .verify import VerificationFailed
+
 SHIPPED = Path(__file__).resolve().parent.parent / "tunings"
 MANIFEST = "tune.json"
 FORMAT = 2  # 2: one study per law in the journal
@@ -273,6 +275,11 @@ def main(argv: list[str] | None = None, prog: str = "heli2dof tune") -> int:
                 verify = run_verification(specs, list(chosen), out, args.fmu_dir, lambda text: stage(t0, text),
                                           not args.no_progress, cluster.address)
             write_report(specs, out, rows_by, refs, chosen, verify, info, bounds, drew)
+        except VerificationFailed as e:
+            print(f"{prog}: {e}; the trials and the chosen designs are in {out}/ (trials.parquet, tuned.toml), "
+                  f"tune.md is not written. Once the cause is fixed: {prog} {args.spec} --out {out} --resume",
+                  file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             from .optimize import told_of
 

@@ -20,11 +20,15 @@ from .spec import TuneSpec
 VERIFY = "verify"
 
 
+class VerificationFailed(Exception):
+    """A command of the verification failed: its last line, for the tuning's one line."""
+
+
 def _run(cmd: list[str], what: str) -> None:
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or [""]
-        raise RuntimeError(f"{what} failed (exit {r.returncode}): {tail[0]}")
+        raise VerificationFailed(f"{what} failed (exit {r.returncode}): {tail[0]}")
 
 
 def _study_spec(spec: TuneSpec, name: str, out: Path, tuned: bool) -> Path:
@@ -135,7 +139,10 @@ def run_verification(specs: tuple[TuneSpec, ...], laws: list[str], out: Path, fm
           f"and the paper's runs")
     cmd = [py, "-m", "heli2dof.scenarios", "--out", str(scen_out), "--fmu-dir", str(fmu_dir),
            "--scenario-file", str(out / TUNED), "--scenarios", ",".join(first.scenarios),
-           "--laws", ",".join(s.law for s in chosen), "--variants", ",".join(variants)]
+           "--laws", ",".join(s.law for s in chosen), "--variants", ",".join(variants),
+           # The S1 thresholds follow (rig_thresholds, for the paper's gains and the tuned ones
+           # alike); the interface table is about the FMUs, not the gains.
+           "--no-thresholds", "--no-interfaces"]
     if not progress:
         cmd.append("--no-progress")
     _run(cmd, "the verification scenario job")
