@@ -19,6 +19,42 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Res {
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
+/// Package `entries` into the FMU at `path`, unless it already holds exactly them: a stamp beside
+/// it records the SHA-256 of the entries and of the archive made from them, and both must match
+/// (an FMU changed by hand is made again). Compressing the binaries of every platform is most
+/// of a no-change `cargo xtask fmus` (0.5 s per FMU), which every `cargo xtask scenarios` runs.
+pub(crate) fn write_fmu(path: &Path, entries: Vec<(String, Vec<u8>)>) -> Res {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    let mut sorted: Vec<&(String, Vec<u8>)> = entries.iter().collect();
+    sorted.sort_by(|a, b| a.0.cmp(&b.0));
+    for (name, data) in sorted {
+        // Lengths first, so that no two lists of entries hash alike.
+        h.update((name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        h.update((data.len() as u64).to_le_bytes());
+        h.update(data);
+    }
+    let inputs = format!("{:x}", h.finalize());
+    // Beside the build, not beside the FMU: a folder of FMUs holds FMUs alone.
+    let stamps = root().join("target/xtask-fmu-stamps");
+    std::fs::create_dir_all(&stamps).map_err(|e| format!("{}: {e}", stamps.display()))?;
+    let key = Sha256::digest(path.as_os_str().as_encoded_bytes());
+    let stamp = stamps.join(format!("{:x}", key));
+    let current = std::fs::read(path)
+        .ok()
+        .map(|b| format!("{:x}", Sha256::digest(&b)));
+    if let (Some(cur), Ok(old)) = (&current, std::fs::read_to_string(&stamp))
+        && old == format!("{inputs} {cur} {}\n", path.display())
+    {
+        return Ok(());
+    }
+    let bytes = zip_bytes(entries)?;
+    write_atomic(path, &bytes)?;
+    let text = format!("{inputs} {:x} {}\n", Sha256::digest(&bytes), path.display());
+    write_atomic(&stamp, text.as_bytes())
+}
+
 /// A deterministic archive: sorted entries, fixed timestamps and permissions.
 pub(crate) fn zip_bytes(mut entries: Vec<(String, Vec<u8>)>) -> Res<Vec<u8>> {
     use zip::write::SimpleFileOptions;
@@ -121,7 +157,7 @@ pub(crate) fn package(id: &str, out_dir: &Path, built: &Built) -> Res<PathBuf> {
     ];
     entries.extend(built.binaries(id, false)?);
     let path = out_dir.join(format!("{id}.fmu"));
-    write_atomic(&path, &zip_bytes(entries)?)?;
+    write_fmu(&path, entries)?;
     Ok(path)
 }
 
@@ -152,7 +188,7 @@ pub(crate) fn package_fmi3(id: &str, out_dir: &Path, built: &Built) -> Res<PathB
     ];
     entries.extend(built.binaries(id, true)?);
     let path = out_dir.join(format!("{id}.fmu"));
-    write_atomic(&path, &zip_bytes(entries)?)?;
+    write_fmu(&path, entries)?;
     Ok(path)
 }
 
@@ -298,4 +334,50 @@ pub(crate) fn package_fmus(platforms: &[Platform]) -> Res {
 /// Every FMU with every platform: what the results and the tests are made of.
 pub(crate) fn fmus() -> Res {
     fmus_for(&chosen_platforms(None, true)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Failure;
+
+    fn msg(e: Failure) -> String {
+        match e {
+            Failure::Msg(m) => m,
+            Failure::Exit(c) => format!("exit {c}"),
+        }
+    }
+
+    #[test]
+    fn an_fmu_is_packaged_again_when_its_entries_or_the_archive_change() -> Result<(), String> {
+        let dir = root().join(format!(
+            "target/xtask-test-write-fmu-{}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+        let fmu = dir.join("X.fmu");
+        let entries = |v: u8| vec![("modelDescription.xml".to_owned(), vec![v; 100])];
+        write_fmu(&fmu, entries(1)).map_err(msg)?;
+        let first = std::fs::read(&fmu).map_err(|e| e.to_string())?;
+        // Unchanged entries: the file is left as it is (its time stays).
+        let t0 = std::fs::metadata(&fmu)
+            .and_then(|m| m.modified())
+            .map_err(|e| e.to_string())?;
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        write_fmu(&fmu, entries(1)).map_err(msg)?;
+        let t1 = std::fs::metadata(&fmu)
+            .and_then(|m| m.modified())
+            .map_err(|e| e.to_string())?;
+        assert_eq!(t0, t1);
+        // Changed entries: a new archive.
+        write_fmu(&fmu, entries(2)).map_err(msg)?;
+        assert_ne!(std::fs::read(&fmu).map_err(|e| e.to_string())?, first);
+        // The archive changed by hand: made again from the entries.
+        write_fmu(&fmu, entries(1)).map_err(msg)?;
+        std::fs::write(&fmu, b"not an FMU").map_err(|e| e.to_string())?;
+        write_fmu(&fmu, entries(1)).map_err(msg)?;
+        assert_eq!(std::fs::read(&fmu).map_err(|e| e.to_string())?, first);
+        std::fs::remove_dir_all(&dir).map_err(|e| e.to_string())?;
+        Ok(())
+    }
 }
