@@ -8,7 +8,7 @@ import ctypes
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
@@ -20,6 +20,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
+from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
 from fmpy import calloc, free  # type: ignore[attr-defined]
 from fmpy.logging import addLoggerProxy
 
@@ -138,6 +139,35 @@ class Slave:
 
     def set_real(self, vrs: list[int], values: Sequence[float]) -> None:
         self.call("fmi2SetReal", self._fmu.setReal, vrs, list(values))
+
+    # Prepared calls for a master's loop: the same FMI call as get_real & co. (fmpy's binding of
+    # it, with its status check), the value-reference and value arrays made once instead of at
+    # every call, which was most of the fmpy masters' time per step.
+    def reader(self, kind: str, vrs: list[int]) -> Callable[[], list[Any]]:
+        """Reads `vrs` (kind "Real", "Integer" or "Boolean") at every call. Make it after
+        `instantiate`."""
+        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[kind]
+        fn, comp, what = getattr(self._fmu, f"fmi2Get{kind}"), self._fmu.component, f"fmi2Get{kind}"
+        n = len(vrs)
+        vr, buf = (fmi2ValueReference * n)(*vrs), (ctype * n)()
+
+        def read() -> list[Any]:
+            self.call(what, fn, comp, vr, n, buf)
+            return buf[:]
+
+        return read
+
+    def real_writer(self, vrs: list[int]) -> Callable[[Sequence[float]], None]:
+        """Sets `vrs` to the values it is given at every call. Make it after `instantiate`."""
+        fn, comp = self._fmu.fmi2SetReal, self._fmu.component
+        n = len(vrs)
+        vr, buf = (fmi2ValueReference * n)(*vrs), (fmi2Real * n)()
+
+        def write(values: Sequence[float]) -> None:
+            buf[:] = [float(v) for v in values]
+            self.call("fmi2SetReal", fn, comp, vr, n, buf)
+
+        return write
 
     def setup(self, start: float, stop: float | None) -> None:
         self.time = start

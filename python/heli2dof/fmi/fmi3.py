@@ -7,11 +7,11 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
+from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Boolean, fmi3Float64, fmi3LogMessageCallback, fmi3ValueReference
 
 from .errors import FmuError
 from .unpack import load_unpacked
@@ -127,6 +127,40 @@ class Slave3:
 
     def get_boolean(self, refs: list[Ref]) -> list[bool]:
         return self._get("fmi3GetBoolean", self._fmu.getBoolean, refs)
+
+    # Prepared calls for a master's loop, as fmi2.Slave's: the arrays and the element positions
+    # worked out once.
+    def reader(self, kind: str, refs: list[Ref]) -> Callable[[], list[Any]]:
+        """Reads `refs` (kind "Real", "Integer" or "Boolean") at every call. Make it after
+        `instantiate`."""
+        if kind == "Integer":  # Int32 and Enumeration go through a function each
+            return lambda: self.get_integer(refs)
+        ctype = {"Real": fmi3Float64, "Boolean": fmi3Boolean}[kind]
+        name = {"Real": "fmi3GetFloat64", "Boolean": "fmi3GetBoolean"}[kind]
+        fn, comp = getattr(self._fmu, name), self._fmu.component
+        order, pos = self._vars(refs)
+        n = sum({r.vr: r.size for r in refs}.values())
+        vr, buf = (fmi3ValueReference * len(order))(*order), (ctype * n)()
+
+        def read() -> list[Any]:
+            self.call(name, fn, comp, vr, len(order), buf, n)
+            return [buf[p] for p in pos]
+
+        return read
+
+    def real_writer(self, refs: list[Ref]) -> Callable[[Sequence[float]], None]:
+        """Sets `refs` (scalars) to the values it is given at every call."""
+        if any(r.size != 1 for r in refs):
+            raise FmuError(f"{self.model_identifier}: setting array elements one by one is not supported here")
+        fn, comp = self._fmu.fmi3SetFloat64, self._fmu.component
+        n = len(refs)
+        vr, buf = (fmi3ValueReference * n)(*[r.vr for r in refs]), (fmi3Float64 * n)()
+
+        def write(values: Sequence[float]) -> None:
+            buf[:] = [float(v) for v in values]
+            self.call("fmi3SetFloat64", fn, comp, vr, n, buf, n)
+
+        return write
 
     def set_real(self, refs: list[Ref], values: Sequence[float]) -> None:
         if any(r.size != 1 for r in refs):

@@ -97,17 +97,20 @@ def simulate(spec: RunSpec, fmu_dir: Path, fmi: int = 2, tick: Callable[[int, in
         flags = np.empty((n, len(FLAGS)), dtype=bool)
         refused = np.empty(n, dtype=np.int64)
         d_in = np.empty((n, 2))
+        get_y, get_rec, get_d = plant.reader("Real", y_vr), ctrl.reader("Real", rec_vr), plant.reader("Real", d_vr)
+        get_flags, get_refused = ctrl.reader("Boolean", flag_vr), ctrl.reader("Integer", refused_vr)
+        set_c, set_u = ctrl.real_writer(c_in_vr), plant.real_writer(u_in_vr)
         for k in range(n):
-            yk = plant.get_real(y_vr)
+            yk = get_y()
             ctrl.time = plant.time = float(t[k])
-            ctrl.set_real(c_in_vr, yk[len(MEASURED):])
-            rk = ctrl.get_real(rec_vr)
-            plant.set_real(u_in_vr, rk[:2])
+            set_c(yk[len(MEASURED):])
+            rk = get_rec()
+            set_u(rk[:2])
             y[k] = yk
             rec[k] = rk
-            flags[k] = ctrl.get_boolean(flag_vr)
-            refused[k] = ctrl.get_integer(refused_vr)[0]
-            d_in[k] = plant.get_real(d_vr)
+            flags[k] = get_flags()
+            refused[k] = get_refused()[0]
+            d_in[k] = get_d()
             if tick is not None and k % TICK_EVERY == 0:
                 tick(k, n)
             if k + 1 < n:

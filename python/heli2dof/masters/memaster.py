@@ -62,6 +62,7 @@ class Loop:
         self.dc, self.dc_p = _buf(self.nc)
         self.z, self.z_p = _buf(max(self.nz, 1))
         self._at: tuple[float, bytes] | None = None
+        self._couple: tuple[Callable[[], list[Any]], Callable[[Any], None], Callable[[], list[Any]], Callable[[Any], None]] | None = None
         self.evaluations = 0
 
     def states(self) -> np.ndarray:
@@ -76,9 +77,12 @@ class Loop:
 
     def couple(self) -> None:
         """Plant sensor outputs to controller inputs, controller voltages to plant inputs."""
-        y = self.plant.get_real(self.m_vr)
-        self.ctrl.set_real(self.c_in_vr, y)
-        self.plant.set_real(self.u_vr, self.ctrl.get_real(self.c_out_vr))
+        if self._couple is None:  # prepared at the first coupling, after instantiation
+            self._couple = (self.plant.reader("Real", self.m_vr), self.ctrl.real_writer(self.c_in_vr),
+                            self.ctrl.reader("Real", self.c_out_vr), self.plant.real_writer(self.u_vr))
+        get_m, set_c, get_u, set_u = self._couple
+        set_c(get_m())
+        set_u(get_u())
 
     def load(self, t: float, y: np.ndarray) -> None:
         """Put (t, y) into both FMUs and couple them (skipped if they already hold it)."""
@@ -175,16 +179,19 @@ def simulate_me(spec: RunSpec, fmu_dir: Path, solver: Solver = Solver(), fmi: in
         flags = {name: np.empty(n, dtype=bool) for name in FLAGS}
         refused = np.empty(n, dtype=np.int64)
 
+        get_y, get_rec, get_d = plant.reader("Real", loop.y_vr), ctrl.reader("Real", rec_vr), plant.reader("Real", d_vr)
+        get_flags, get_refused = ctrl.reader("Boolean", flag_vr), ctrl.reader("Integer", refused_vr)
+
         def record(k: int, t: float, y: np.ndarray) -> None:
             loop.load(t, y)
-            for name, v in zip(MEASURED, plant.get_real(loop.y_vr)):
+            for name, v in zip(MEASURED, get_y()):
                 cols[name][k] = v
-            for name, v in zip(rec_names, ctrl.get_real(rec_vr)):
+            for name, v in zip(rec_names, get_rec()):
                 cols[name][k] = v
-            for name, v in zip(FLAGS, ctrl.get_boolean(flag_vr)):
+            for name, v in zip(FLAGS, get_flags()):
                 flags[name][k] = v
-            refused[k] = ctrl.get_integer(refused_vr)[0]
-            for name, v in zip(["d_theta", "d_psi"], plant.get_real(d_vr)):
+            refused[k] = get_refused()[0]
+            for name, v in zip(["d_theta", "d_psi"], get_d()):
                 cols[name][k] = v
 
         t = 0.0

@@ -168,6 +168,9 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
     rows = np.zeros((len(t), len(names)))
     value: dict[tuple[str | None, str], float] = {}
     vrs = {n: (nodes[n].slave.vrs(nodes[n].inputs), nodes[n].slave.vrs(nodes[n].outputs)) for n in order}
+    # Each node's inputs and outputs as prepared calls (the same FMI calls, arrays made once).
+    put = {n: nodes[n].slave.real_writer(vrs[n][0]) for n in order}
+    get = {n: nodes[n].slave.reader("Real", vrs[n][1]) for n in order}
 
     def inputs_of(n: str) -> list[float]:
         return [value.get(sources[(n, i)], 0.0) for i in nodes[n].inputs]
@@ -180,13 +183,13 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
             for n in order:
                 s = nodes[n].slave
                 s.time = float(t[k])
-                s.set_real(vrs[n][0], inputs_of(n))
-                for o, x in zip(nodes[n].outputs, s.get_real(vrs[n][1])):
+                put[n](inputs_of(n))
+                for o, x in zip(nodes[n].outputs, get[n]()):
                     value[(n, o)] = x
             # Inputs without feedthrough (the plant's voltages) get their final values only now,
             # once every output of this point is known.
             for n in order:
-                nodes[n].slave.set_real(vrs[n][0], inputs_of(n))
+                put[n](inputs_of(n))
             record(k)
             if k + 1 < len(t):
                 for n in order:
@@ -195,15 +198,15 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
     elif coupling == "simultaneous":
         def exchange() -> None:
             for n in order:
-                for o, x in zip(nodes[n].outputs, nodes[n].slave.get_real(vrs[n][1])):
+                for o, x in zip(nodes[n].outputs, get[n]()):
                     value[(n, o)] = x
             for n in order:
-                nodes[n].slave.set_real(vrs[n][0], inputs_of(n))
+                put[n](inputs_of(n))
 
         def sample(k: int) -> None:
             # A row holds the outputs as they are after the exchange: an output that depends on
             # an input (the controller's voltages) already answers the new input, as Ecos records it.
-            rows[k] = [v for n in order for v in inputs_of(n) + list(nodes[n].slave.get_real(vrs[n][1]))]
+            rows[k] = [v for n in order for v in inputs_of(n) + list(get[n]())]
 
         exchange()
         sample(0)
@@ -226,9 +229,9 @@ def _loop(nodes: dict[str, Node], order: list[str], sources: dict[tuple[str, str
             for n in order:
                 s = nodes[n].slave
                 s.time = time
-                s.set_real(vrs[n][0], held[n])
+                put[n](held[n])
                 s.do_step(time, h)
-                for o, x in zip(nodes[n].outputs, s.get_real(vrs[n][1])):
+                for o, x in zip(nodes[n].outputs, get[n]()):
                     value[(n, o)] = x
             if len(labels) == len(rows):
                 rows = np.vstack([rows, np.zeros((len(t), rows.shape[1]))])
