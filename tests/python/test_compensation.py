@@ -306,3 +306,33 @@ def test_the_compensated_srasmc_stays_within_2_percent_on_the_tunings_plant_samp
             m = run_metrics(simulate_native(replace(spec, plant_scale=scale), engine))
             worst = max(m["theta"]["max_error_after_move_pct"], m["psi"]["max_error_after_move_pct"])
             assert m["bounded"] and worst <= 2.0, (spec.scenario, row, worst)
+
+
+@pytest.mark.parametrize("law", ["srasmc", "smc"])
+def test_the_compensated_variant_runs_in_every_route(results: Path, fmu_dir: Path, law: str) -> None:
+    """The default job's run of the compensating variant (the native runner) is the fmpy master's
+    to the bit, through FMI 2.0 and 3.0; its SSP carries it as a parameter set, which our SSP
+    master runs to the same bits, and fmpy's SSP master as our master's Jacobi coupling does."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+    from heli2dof.masters import sspmaster
+    from heli2dof.masters.cosim import simulate
+    from heli2dof.spec.config import DEFAULT_SCENARIOS, load, runs
+
+    spec = [r for r in runs(load([DEFAULT_SCENARIOS]), ["S1"], [law], True, ["laboratory_rig_compensation"])
+            if r.variant == "laboratory_rig_compensation"][0]
+    name = "S1_laboratory_rig_compensation" + ("" if law == "srasmc" else "_smc")
+    job = np.genfromtxt(results / f"S1_laboratory_rig_compensation_{law}.csv", delimiter=",", names=True)
+    fm = simulate(spec, fmu_dir, 2).columns
+    for k in ("theta", "psi", "Vp", "Vy"):
+        assert np.array_equal(job[k], fm[k]), k
+    assert np.array_equal(simulate(spec, fmu_dir, 3).columns["theta"], fm["theta"])
+    ssp = results / "HeliClosedLoop.ssp"
+    ours = sspmaster.run(ssp, name, spec.stop_time, spec.step, "ordered")
+    assert np.array_equal(ours["plant.theta"], fm["theta"]) and np.array_equal(ours["controller.Vy"], fm["Vy"])
+    r = simulate_ssp(str(ssp), stop_time=spec.stop_time, step_size=spec.step,
+                     parameter_set=read_ssv(str(ssp), resource=f"resources/{name}.ssv"))
+    jac = sspmaster.run(ssp, name, spec.stop_time, spec.step, "jacobi")
+    assert np.array_equal(r["plant.theta"], jac["plant.theta"])
+    # And the Jacobi coupling's one-step delay leaves it tracking (no divergence through fmpy's master).
+    assert np.max(np.abs(r["plant.theta"][-1000:] - 0.3)) < 0.03

@@ -78,7 +78,9 @@ def test_the_ecos_ssp_holds_the_sets_ecos_can_run_and_no_enumeration(results: Pa
                 assert all(p.type != "Enumeration" and p.name not in ("law", "reference", "velocity_source")
                            for p in ps.parameters)
     assert sorted(bound) == list(SETS)
-    assert set(every) - set(bound) == {f"{s}{v}" for s in SETS for v in ("_smc", "_laboratory_rig", "_laboratory_rig_smc")}
+    assert set(every) - set(bound) == {f"{s}{v}" for s in SETS for v in ("_smc", "_laboratory_rig", "_laboratory_rig_smc",
+                                                                        "_laboratory_rig_compensation",
+                                                                        "_laboratory_rig_compensation_smc")}
     assert {"m", "Jp", "Kpp"} <= bound["S4"]
     # Only the connected connectors: no system inputs, no unconnected component input.
     assert not eco.system.connectors and all(c.startElement for c in eco.system.connections)

@@ -134,12 +134,28 @@ def test_the_paper_closed_loop_on_another_platform_is_the_linux_one(
         host: Host, fmus: dict[tuple[int, str], Fmu], version: int, other: str) -> None:
     plant, ctrl = fmus[(version, IDS[0])], fmus[(version, IDS[1])]
     worst, identical = {}, 0
-    for spec in paper_runs():
-        t = both(host, lambda p: closed_loop_script(
-            plant, ctrl, p, spec.stop_time, spec.step, 1,
-            loop_values(plant, spec), {**spec.controller, "law": spec.law}), other)
-        assert t["linux"][-1] == t[other][-1] == "loop 0"
-        a, b = np.array(rows(t["linux"])), np.array(rows(t[other]))
+    specs = paper_runs()
+    # The eight runs in one script per platform, each on fresh instances and wires: a process of
+    # wine takes 2.7 s to start, the run itself a tenth of that.
+    t = both(host, lambda p: "\nfree 0\nfree 1\nunwire\n".join(closed_loop_script(
+        plant, ctrl, p, spec.stop_time, spec.step, 1,
+        loop_values(plant, spec), {**spec.controller, "law": spec.law}) for spec in specs), other)
+    assert len(specs) == 8
+
+    def per_run(lines: list[str]) -> list[list[str]]:
+        out: list[list[str]] = [[]]
+        for ln in lines:
+            out[-1].append(ln)
+            if ln.startswith("unwire"):
+                out.append([])
+        return out
+
+    runs_lin, runs_other = per_run(t["linux"]), per_run(t[other])
+    assert len(runs_lin) == len(runs_other) == len(specs)
+    for spec, lin, oth in zip(specs, runs_lin, runs_other):
+        loop_lin = [ln for ln in lin if ln.startswith("loop")]
+        assert loop_lin == [ln for ln in oth if ln.startswith("loop")] == ["loop 0"]
+        a, b = np.array(rows(lin)), np.array(rows(oth))
         assert a.shape == b.shape == (10001, 7)
         worst[spec.name] = float(np.max(np.abs(a[:, 1:5] - b[:, 1:5])))
         identical += int(np.array_equal(a, b))

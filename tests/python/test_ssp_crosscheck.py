@@ -33,7 +33,8 @@ def test_ssp_is_valid_with_units_and_names_omsimulators_fixed_step_master(result
         names = set(z.namelist())
         text = z.read("SystemStructure.ssd").decode()
     assert {"SystemStructure.ssd", "resources/Heli2DofPlant.fmu", "resources/Heli2DofController.fmu"} <= names
-    assert {f"resources/S{i}{rig}{law}.ssv" for i in range(1, 5) for rig in ("", "_laboratory_rig") for law in ("", "_smc")} <= names
+    assert {f"resources/S{i}{rig}{law}.ssv" for i in range(1, 5) for rig in ("", "_laboratory_rig", "_laboratory_rig_compensation")
+            for law in ("", "_smc")} <= names
     assert 'type="org.openmodelica"' in text and "oms:FixedStepMaster" in text
     assert '<ssd:DefaultExperiment startTime="0" stopTime="10.0"' in text
     assert 'unit="1"' not in text

@@ -23,6 +23,8 @@
  *   save SLOT FILE | restore SLOT FILE        serialize the saved state to a file, and back
  *   wire SRC VR DST VR                        a connection for `loop` (Real)
  *   record SLOT VR                            a value `loop` prints
+ *   unwire                                    forget every wire and record (the next loop's
+ *                                             own follow: one script, several loops)
  *   loop N H EVERY T0 SLOT...                 N communication steps of H from T0: at each
  *                                             point the wires in order, the records every
  *                                             EVERY points, then a step of each SLOT in order
@@ -479,6 +481,10 @@ static int run_line(int argc, char **argv) {
         wdst[nwires] = atoi(argv[3]);
         wdvr[nwires] = (unsigned)atoi(argv[4]);
         nwires++;
+        return 0;
+    } else if (!strcmp(c, "unwire")) {
+        nwires = nrecords = 0;
+        printf("unwire 0\n");
         return 0;
     } else if (!strcmp(c, "record")) {
         rslot[nrecords] = atoi(argv[1]);

@@ -184,7 +184,8 @@ def parameter_set(name: str, mds: dict[str, Any], values: dict[str, Any]) -> str
             f"  <ssv:Parameters>\n    {params}\n  </ssv:Parameters>\n</ssv:ParameterSet>\n")
 
 
-PRESETS = ("laboratory_rig",)
+# The rig preset, and the controller compensating it (issue 31: a lab loads it as a parameter set).
+PRESETS = ("laboratory_rig", "laboratory_rig_compensation")
 
 
 def is_tuned(variant: str) -> bool:
@@ -194,7 +195,8 @@ def is_tuned(variant: str) -> bool:
 
 def scenario_sets(data: dict[str, Any]) -> dict[str, Any]:
     """One parameter set per paper scenario and law: `S1` (SRASMC), `S1_smc`, ...; the same on
-    the laboratory rig preset, `S1_laboratory_rig`, `S1_laboratory_rig_smc`, ..., and on every
+    the laboratory rig preset, `S1_laboratory_rig`, `S1_laboratory_rig_smc`, ..., with the
+    controller compensating it, `S1_laboratory_rig_compensation`, ..., and on every
     tuned variant of the scenario files (`S1_laboratory_rig_tuned`, `S1_laboratory_rig_tuned_smc`, ...); with the step and stop
     time of the scenarios' runs."""
     specs = runs(data, None, None, False)
