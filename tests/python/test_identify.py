@@ -8,6 +8,7 @@ the scenario job; bad records and specs are one line, exit status 2, nothing wri
 from __future__ import annotations
 
 import json
+import re
 import math
 import signal
 import subprocess
@@ -153,6 +154,9 @@ def test_without_the_mass_the_scale_is_found_undetermined_and_the_ratios_are_not
     text = spec.read_text().replace("[fixed]\n", "")
     text = text.replace("[estimate]\n", "[estimate]\nm = { start = 1.075, min = 0.1, max = 10.0 }\n", 1)
     text = text.replace("\nm = { start = 1.075, min = 0.1, max = 10.0 }\nVp_max", "\n[fixed]\nVp_max")
+    # Without the validating record: the question is what the fitted ones determine.
+    text, n = re.subn(r'\[\[experiment\]\]\nname = "step"\nfile = "[^"]*"\nrole = "validate"\n', "", text)
+    assert n == 1
     spec.write_text(text)
     r = identify(spec, tmp_path / "out", fmu_dir, "--workers", "1")
     assert r.returncode == 0, r.stderr[-3000:]
