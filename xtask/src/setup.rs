@@ -162,9 +162,150 @@ pub(crate) fn ensure_venv(out: &Out) -> Res {
 }
 
 /// Build the `heli2dof_native` extension (PyO3, from `native-py/` and the `cosim` crate) with the
-/// venv's maturin and install it into .venv, unless the stamp says this exact wheel is installed.
-/// Cargo's own incremental build makes the no-change case a second or two.
+/// venv's maturin and install it into .venv, unless its inputs are those of the installed wheel
+/// (below) or the wheel maturin writes is the installed one.
 pub(crate) fn ensure_native_extension() -> Res {
+    // maturin itself takes about 1.8 s when nothing changed (finding the interpreter, cargo's
+    // check, writing the wheel again), and every `cargo xtask` command sets up first: when the
+    // extension's sources, the lockfile, the toolchain and the pins are what the installed wheel
+    // was built from, maturin is not run.
+    let inputs = native_inputs()?;
+    let inputs_stamp = root().join(".venv/.heli2dof_native.inputs.sha256");
+    let wheel_stamp = root().join(".venv/.heli2dof_native.sha256");
+    if wheel_stamp.exists()
+        && std::fs::read_to_string(&inputs_stamp).ok().as_deref() == Some(inputs.as_str())
+    {
+        eprintln!("xtask: heli2dof_native up to date in .venv (its sources unchanged)");
+        return Ok(());
+    }
+    build_native_extension()?;
+    std::fs::write(&inputs_stamp, inputs)
+        .map_err(|e| format!("{}: {e}", inputs_stamp.display()).into())
+}
+
+/// What the extension is built from: every file of the crates it reaches through path
+/// dependencies (from `native-py/`), the workspace's manifest and lockfile, the pinned Python
+/// requirements (maturin's version among them), the toolchain and `RUSTFLAGS`.
+pub(crate) fn native_inputs() -> Res<String> {
+    let mut h = Sha256::new();
+    let mut add = |label: &str, bytes: &[u8]| {
+        h.update((label.len() as u64).to_le_bytes());
+        h.update(label.as_bytes());
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    for f in ["Cargo.toml", "Cargo.lock", "python/requirements.txt"] {
+        let bytes = std::fs::read(root().join(f)).map_err(|e| format!("{f}: {e}"))?;
+        add(f, &bytes);
+    }
+    let version = crate::proc::cargo()
+        .args(["--version", "--verbose"])
+        .output()
+        .map_err(|e| format!("cargo --version: {e}"))?;
+    add("cargo --version", &version.stdout);
+    add(
+        "RUSTFLAGS",
+        std::env::var("RUSTFLAGS").unwrap_or_default().as_bytes(),
+    );
+    for dir in path_crates("native-py")? {
+        let mut files = Vec::new();
+        walk(&root().join(&dir), &mut files)?;
+        files.sort();
+        for f in files {
+            let bytes = std::fs::read(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+            add(
+                &f.strip_prefix(root()).unwrap_or(&f).to_string_lossy(),
+                &bytes,
+            );
+        }
+    }
+    Ok(format!("{:x}", h.finalize()))
+}
+
+/// `start` and the crates it reaches by `path` dependencies (directly or through
+/// `workspace = true`), as folders relative to the root, sorted.
+fn path_crates(start: &str) -> Res<Vec<String>> {
+    let read = |rel: &str| -> Res<toml::Table> {
+        let p = root().join(rel).join("Cargo.toml");
+        let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        text.parse::<toml::Table>()
+            .map_err(|e| format!("{}: {e}", p.display()).into())
+    };
+    let ws = read(".")?;
+    let ws_deps = ws
+        .get("workspace")
+        .and_then(|w| w.get("dependencies"))
+        .and_then(|d| d.as_table())
+        .cloned()
+        .unwrap_or_default();
+    let mut seen = std::collections::BTreeSet::new();
+    let mut todo = vec![start.to_owned()];
+    while let Some(dir) = todo.pop() {
+        if !seen.insert(dir.clone()) {
+            continue;
+        }
+        let manifest = read(&dir)?;
+        for table in ["dependencies", "build-dependencies"] {
+            let Some(deps) = manifest.get(table).and_then(|d| d.as_table()) else {
+                continue;
+            };
+            for (name, spec) in deps {
+                let path = match spec.get("path").and_then(|p| p.as_str()) {
+                    Some(p) => Some(normalise(&format!("{dir}/{p}"))),
+                    None if spec.get("workspace").and_then(|w| w.as_bool()) == Some(true) => {
+                        ws_deps
+                            .get(name)
+                            .and_then(|d| d.get("path"))
+                            .and_then(|p| p.as_str())
+                            .map(normalise)
+                    }
+                    None => None,
+                };
+                if let Some(p) = path {
+                    todo.push(p);
+                }
+            }
+        }
+    }
+    Ok(seen.into_iter().collect())
+}
+
+/// `a/b/../c` as `a/c` (manifest paths are relative to their crate).
+fn normalise(path: &str) -> String {
+    let mut out: Vec<&str> = Vec::new();
+    for part in path.split('/') {
+        match part {
+            "" | "." => {}
+            ".." => {
+                out.pop();
+            }
+            p => out.push(p),
+        }
+    }
+    out.join("/")
+}
+
+fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) -> Res {
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for e in entries {
+        let e = e.map_err(|e| format!("{}: {e}", dir.display()))?;
+        let p = e.path();
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') || name == "target" {
+            continue;
+        }
+        if p.is_dir() {
+            walk(&p, out)?;
+        } else {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// The maturin build and, when the wheel differs from the installed one, its installation.
+fn build_native_extension() -> Res {
     let wheels = root().join("target/wheels");
     let _ = std::fs::remove_dir_all(&wheels);
     eprintln!("xtask: building the heli2dof_native extension (maturin, release)");
@@ -356,4 +497,25 @@ pub(crate) fn python(args: &[&str]) -> Command {
     c.env("HELI2DOF_FMU_DIR", root().join("target/fmu"))
         .args(args);
     c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_extensions_inputs_are_the_crates_it_reaches_by_path() -> Result<(), String> {
+        let crates = path_crates("native-py").map_err(|e| match e {
+            Failure::Msg(m) => m,
+            Failure::Exit(c) => format!("exit {c}"),
+        })?;
+        // native-py -> cosim (path) -> heli (workspace path), spectrum (path); not the FMU crates.
+        for c in ["native-py", "cosim", "heli", "spectrum"] {
+            assert!(crates.iter().any(|x| x == c), "{c} missing from {crates:?}");
+        }
+        assert!(!crates.iter().any(|x| x == "plant-fmu" || x.contains("..")));
+        assert_eq!(normalise("native-py/../cosim"), "cosim");
+        assert_eq!(normalise("./a/b/../../c/"), "c");
+        Ok(())
+    }
 }
