@@ -339,3 +339,45 @@ def test_the_native_runner_cli_refuses_broken_input_in_one_line_with_exit_2(tmp_
     r = cosim(fmu_dir, "--out", str(tmp_path / "ok"), "--scenarios", "S1", "--laws", "srasmc")
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in (tmp_path / "ok").iterdir()) == ["S1_srasmc.csv"]
+
+
+def test_an_interrupted_zipfile_constructor_leaves_no_traceback_after_the_line() -> None:
+    """CI run 8: a Ctrl-C that lands inside `zipfile.ZipFile(...)` (fmpy reading an FMU during the
+    interface table) left a half-made ZipFile whose `__del__` printed "Exception ignored ...
+    Traceback ... AttributeError: '_writing'" after the command's one line. After an interrupt,
+    that one message is dropped; any other unraisable exception still reaches the hook."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent('''
+        import gc, sys, zipfile
+        from heli2dof.cmdline.signals import terminate_as_interrupt
+
+        class Cut(zipfile.ZipFile):
+            def __init__(self, *a, **k):
+                self.fp = open(__import__("os").devnull, "rb")
+                raise KeyboardInterrupt  # a signal after the file is open, before _writing is set
+
+        try:
+            with terminate_as_interrupt():
+                Cut("x.zip", "w")
+        except KeyboardInterrupt:
+            print("one line", file=sys.stderr)
+        gc.collect()
+
+        class Other:
+            def __del__(self):
+                raise ValueError("a real problem")
+
+        Other()
+        gc.collect()
+    ''')
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "one line" in r.stderr and "_writing" not in r.stderr, r.stderr
+    assert "a real problem" in r.stderr  # not silenced
+    # Without the filter the same script shows the traceback: the test can fail.
+    bare = script.replace("with terminate_as_interrupt():", "if True:")
+    r = subprocess.run([sys.executable, "-c", bare], capture_output=True, text=True, timeout=60)
+    assert "_writing" in r.stderr and "Traceback" in r.stderr, r.stderr
