@@ -88,6 +88,7 @@ def solve(problem: Problem, x0: np.ndarray, weights: np.ndarray | None = None, m
     return least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="dogbox", x_scale=1.0, max_nfev=max_nfev,
                          xtol=1e-8, ftol=1e-8, gtol=1e-8)
 
+
 def coarse(plant_fmu: Path, lay: Layout, nominal: dict[str, float], x0: np.ndarray, weights: np.ndarray | None = None,
            replay: Any = None) -> Fit:
     """The first pass from `x0`: every COARSE_STRIDE-th sample at a nominal level per channel. Its
