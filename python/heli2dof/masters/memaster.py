@@ -62,7 +62,9 @@ class Loop:
         self.dc, self.dc_p = _buf(self.nc)
         self.z, self.z_p = _buf(max(self.nz, 1))
         self._at: tuple[float, bytes] | None = None
-        self._couple: tuple[Callable[[], list[Any]], Callable[[Any], None], Callable[[], list[Any]], Callable[[Any], None]] | None = None
+        # The coupling's FMI calls, prepared once (the instances are instantiated before the loop).
+        self._get_m, self._set_c = plant.reader("Real", self.m_vr), ctrl.real_writer(self.c_in_vr)
+        self._get_u, self._set_u = ctrl.reader("Real", self.c_out_vr), plant.real_writer(self.u_vr)
         self.evaluations = 0
 
     def states(self) -> np.ndarray:
@@ -77,12 +79,8 @@ class Loop:
 
     def couple(self) -> None:
         """Plant sensor outputs to controller inputs, controller voltages to plant inputs."""
-        if self._couple is None:  # prepared at the first coupling, after instantiation
-            self._couple = (self.plant.reader("Real", self.m_vr), self.ctrl.real_writer(self.c_in_vr),
-                            self.ctrl.reader("Real", self.c_out_vr), self.plant.real_writer(self.u_vr))
-        get_m, set_c, get_u, set_u = self._couple
-        set_c(get_m())
-        set_u(get_u())
+        self._set_c(self._get_m())
+        self._set_u(self._get_u())
 
     def load(self, t: float, y: np.ndarray) -> None:
         """Put (t, y) into both FMUs and couple them (skipped if they already hold it)."""
